@@ -1,0 +1,1 @@
+"""valve-health: the web service around :mod:`prognostics` (API, persistence, refit worker)."""

@@ -1,0 +1,51 @@
+"""A registered valve: its model, its persisted filter estimate and its latest prognosis summary
+(denormalized into columns so the fleet can be sorted and filtered in SQL)."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+from sqlalchemy import BigInteger, Boolean, DateTime, Float, ForeignKey, Index, Integer, String
+from sqlalchemy.orm import Mapped, mapped_column
+
+from app.db import Base
+from app.models.types import JsonType, utcnow
+
+
+class Valve(Base):
+    __tablename__ = "valves"
+    __table_args__ = (
+        Index("ix_valves_site_rul_p50_s", "site", "rul_p50_s"),
+        Index("ix_valves_rul_p50_s", "rul_p50_s"),
+        Index("ix_valves_rul_p10_s", "rul_p10_s"),
+    )
+
+    valve_id: Mapped[str] = mapped_column(String(64), primary_key=True)
+    model_id: Mapped[str] = mapped_column(
+        String(64), ForeignKey("valve_models.model_id", ondelete="RESTRICT"), nullable=False, index=True
+    )
+    label: Mapped[str | None] = mapped_column(String(200))
+    site: Mapped[str | None] = mapped_column(String(100))
+
+    # ValveEstimate.to_dict(); None until the first batch
+    estimate: Mapped[dict[str, Any] | None] = mapped_column(JsonType)
+    samples: Mapped[int] = mapped_column(BigInteger, nullable=False, default=0)
+    batches: Mapped[int] = mapped_column(Integer, nullable=False, default=0)
+    usage_time_s: Mapped[float] = mapped_column(Float, nullable=False, default=0.0)
+    last_t: Mapped[float | None] = mapped_column(Float)
+
+    # the latest prognosis (Prognosis.as_dict() + valve_id, model_version) and its summary
+    prognosis: Mapped[dict[str, Any] | None] = mapped_column(JsonType)
+    model_version: Mapped[int | None] = mapped_column(Integer)
+    rul_mean_s: Mapped[float | None] = mapped_column(Float)
+    rul_p05_s: Mapped[float | None] = mapped_column(Float)
+    # p10 is interpolated from p05 and p50 (see services/prognosis_summary.py); default due rule
+    rul_p10_s: Mapped[float | None] = mapped_column(Float)
+    rul_p50_s: Mapped[float | None] = mapped_column(Float)
+    rul_p95_s: Mapped[float | None] = mapped_column(Float)
+    status: Mapped[str | None] = mapped_column(String(32))
+    converged: Mapped[bool | None] = mapped_column(Boolean)
+
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow, nullable=False)
+    updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow, nullable=False)

@@ -1,0 +1,106 @@
+"""The one typed settings object of the service; the only reader of ``VALVE_HEALTH_*`` variables."""
+
+from __future__ import annotations
+
+import ipaddress
+from functools import lru_cache
+from typing import Literal
+
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+Role = Literal["admin", "ingest", "read"]
+ROLES: tuple[str, ...] = ("admin", "ingest", "read")
+
+DEFAULT_DATABASE_URL = "sqlite:///./valve_health.db"
+
+
+class UnsafeSettingsError(RuntimeError):
+    """The settings would expose the service unsafely (e.g. an open API on a public address)."""
+
+
+def parse_api_keys(spec: str) -> dict[str, str]:
+    """``"key:role,key:role"`` -> {key: role}; the message names the bad entry."""
+    keys: dict[str, str] = {}
+    for position, raw in enumerate(spec.split(",")):
+        entry = raw.strip()
+        if not entry:
+            continue
+        key, sep, role = entry.rpartition(":")
+        key, role = key.strip(), role.strip()
+        if not sep or not key:
+            raise ValueError(f"API key entry {position} must look like 'key:role', was {entry!r}")
+        if role not in ROLES:
+            raise ValueError(
+                f"API key entry {position} has role {role!r}; roles are {', '.join(ROLES)}"
+            )
+        if key in keys and keys[key] != role:
+            raise ValueError(f"API key entry {position} repeats a key with a different role {role!r}")
+        keys[key] = role
+    return keys
+
+
+def is_loopback(host: str) -> bool:
+    if host in ("localhost", "localhost.localdomain"):
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False
+
+
+class Settings(BaseSettings):
+    """Service settings from the environment (prefix ``VALVE_HEALTH_``) or keyword arguments."""
+
+    model_config = SettingsConfigDict(env_prefix="VALVE_HEALTH_", extra="ignore", frozen=True)
+
+    database_url: str = DEFAULT_DATABASE_URL
+    # "key:role,key:role"; roles admin (everything), ingest (POST telemetry), read (GET endpoints)
+    api_keys: str = ""
+    host: str = "127.0.0.1"
+    port: int = Field(8000, ge=1, le=65535)
+
+    # request body limit for the telemetry endpoints, bytes (guards the fleet endpoint)
+    max_body_bytes: int = Field(32 * 1024 * 1024, ge=1024)
+    max_batch_samples: int = Field(100_000, ge=1)
+    # NAMUR NE 43: a 4-20 mA loop reading below 3.6 mA or above 21 mA is a signal fault
+    command_ma_min: float = 3.6
+    command_ma_max: float = 21.0
+    # a quarter-turn valve reads 0..90 deg; the band allows for calibration offset and overtravel
+    position_deg_min: float = -20.0
+    position_deg_max: float = 110.0
+
+    # refit worker
+    worker_poll_s: float = Field(1.0, gt=0)
+    # a job claimed longer ago than this without finishing is considered abandoned and re-claimed
+    job_lease_s: float = Field(1800.0, gt=0)
+
+    sqlite_busy_timeout_ms: int = Field(30_000, ge=0)
+
+    @field_validator("api_keys")
+    @classmethod
+    def _check_api_keys(cls, value: str) -> str:
+        parse_api_keys(value)
+        return value
+
+    @property
+    def api_key_roles(self) -> dict[str, str]:
+        return parse_api_keys(self.api_keys)
+
+    @property
+    def auth_enabled(self) -> bool:
+        return bool(self.api_key_roles)
+
+    def check_safe_to_serve(self, host: str | None = None) -> None:
+        """Refuse an open API (no keys) on anything but a loopback address."""
+        host = self.host if host is None else host
+        if not self.auth_enabled and not is_loopback(host):
+            raise UnsafeSettingsError(
+                f"refusing to serve on non-loopback host {host!r} without API keys: set "
+                "VALVE_HEALTH_API_KEYS='key:admin,key2:read,...' or bind to 127.0.0.1"
+            )
+
+
+@lru_cache(maxsize=1)
+def get_settings() -> Settings:
+    return Settings()
