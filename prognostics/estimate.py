@@ -1,0 +1,247 @@
+"""One valve's estimate as a value, and the two operations the service runs on it:
+``ingest`` (filter a batch of telemetry) and ``predict`` (RUL/EOL from the estimate).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from prognostics.errors import TelemetryError
+from prognostics.rul import RulDistribution, Summary, WearTrend, rul_distribution, stroke_time_s
+from prognostics.surrogate import SurrogateFit
+from prognostics.ukf import FilterState, FilterTuning, initial_filter_state, run_filter
+from prognostics.usage import FractionEstimate, UsageState, moving_fraction, update_usage
+from prognostics.valve import FULL_STROKE_RAD, ValveParams, command_to_setpoint_rad
+
+
+@dataclass(frozen=True, slots=True)
+class ValveEstimate:
+    """Everything the service persists per valve between batches."""
+
+    filter: FilterState
+    usage: UsageState = field(default_factory=UsageState)
+    trend: WearTrend = field(default_factory=WearTrend)
+    last_t: float | None = None
+    last_command_ma: float | None = None
+    samples: int = 0
+    converged_usage_s: float | None = None
+    reacquisitions: int = 0
+
+    @property
+    def usage_time_s(self) -> float:
+        return self.usage.usage_s
+
+    def to_dict(self) -> dict:
+        return {"filter": self.filter.to_dict(), "usage": self.usage.to_dict(), "trend": self.trend.to_dict(),
+                "last_t": self.last_t, "last_command_ma": self.last_command_ma, "samples": self.samples,
+                "converged_usage_s": self.converged_usage_s, "reacquisitions": self.reacquisitions}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ValveEstimate":
+        return cls(filter=FilterState.from_dict(d["filter"]), usage=UsageState.from_dict(d["usage"]),
+                   trend=WearTrend.from_dict(d["trend"]),
+                   last_t=None if d["last_t"] is None else float(d["last_t"]),
+                   last_command_ma=None if d["last_command_ma"] is None else float(d["last_command_ma"]),
+                   samples=int(d["samples"]),
+                   converged_usage_s=None if d["converged_usage_s"] is None else float(d["converged_usage_s"]),
+                   reacquisitions=int(d["reacquisitions"]))
+
+
+def initial_estimate(params: ValveParams, tuning: FilterTuning) -> ValveEstimate:
+    """The estimate of a valve that has sent nothing yet."""
+    return ValveEstimate(filter=initial_filter_state(params.friction, tuning))
+
+
+@dataclass(frozen=True, slots=True)
+class IngestResult:
+    """The new estimate and per-sample filter outputs, arrays of shape (n,)."""
+
+    estimate: ValveEstimate
+    omega_rad_s: np.ndarray
+    friction: np.ndarray
+    wear_rate: np.ndarray
+    friction_var: np.ndarray
+    wear_rate_var: np.ndarray
+    usage_dt_s: np.ndarray  # usage time ending at each sample (0 after a gap)
+    usage_time_s: np.ndarray  # cumulative usage time at each sample
+
+
+def _as_samples(name: str, values, n: int | None) -> np.ndarray:
+    a = np.ascontiguousarray(values, dtype=np.float64)
+    if a.ndim != 1:
+        raise TelemetryError(f"{name} must be one-dimensional, had shape {a.shape}")
+    if n is not None and a.size != n:
+        raise TelemetryError(f"{name} has {a.size} samples, t_s has {n}")
+    bad = np.flatnonzero(~np.isfinite(a))
+    if bad.size:
+        raise TelemetryError(f"{name}[{bad[0]}] must be finite, was {a[bad[0]]!r}")
+    return a
+
+
+def ingest(params: ValveParams, tuning: FilterTuning, estimate: ValveEstimate, t_s, command_ma,
+           position_deg) -> IngestResult:
+    """Filter a batch of telemetry (t_s strictly increasing, after ``estimate.last_t``).
+
+    Pure: the inputs are not modified. Gaps longer than ``tuning.gap_s`` are not usage time;
+    after one the filter re-acquires position and speed and keeps the damage estimate.
+    """
+    t = _as_samples("t_s", t_s, None)
+    if t.size == 0:
+        raise TelemetryError("a batch needs at least one sample, had 0")
+    u = _as_samples("command_ma", command_ma, t.size)
+    y = _as_samples("position_deg", position_deg, t.size)
+    steps = np.diff(t)
+    if steps.size and not np.all(steps > 0):
+        i = int(np.flatnonzero(~(steps > 0))[0]) + 1
+        raise TelemetryError(f"t_s must be strictly increasing, t_s[{i}]={t[i]!r} follows {t[i - 1]!r}")
+    if estimate.last_t is not None and not t[0] > estimate.last_t:
+        raise TelemetryError(f"t_s[0]={t[0]!r} is not after the last accepted sample {estimate.last_t!r}")
+
+    theta_d = np.clip(command_to_setpoint_rad(u), 0.0, FULL_STROKE_RAD)
+    fs = estimate.filter
+    x = fs.mean.copy()
+    p = fs.cov.copy()
+    n = t.size
+    omega, b, w, pbb, pww, dt = (np.empty(n) for _ in range(6))
+    t_prev = math.nan if estimate.last_t is None else estimate.last_t
+    u_prev = theta_d[0] if estimate.last_command_ma is None else float(
+        np.clip(command_to_setpoint_rad(estimate.last_command_ma), 0.0, FULL_STROKE_RAD))
+    lam, wm, wc = tuning.weights()
+    log_rho, converged, repairs, reacq = run_filter(
+        x, p, fs.log_wear_noise, fs.converged, t_prev, u_prev, t, theta_d, y, params.model_vector(),
+        tuning.tuning_vector(params.position_noise**2), lam, wm, wc, omega, b, w, pbb, pww, dt)
+
+    usage_before = estimate.usage.usage_s
+    cum_usage = usage_before + np.cumsum(dt)
+    moving = np.abs(omega) > params.moving_threshold
+    usage = update_usage(estimate.usage, dt, moving, tuning.moving_block_s)
+
+    converged_usage_s = estimate.converged_usage_s
+    first_tracked = 0
+    if converged and converged_usage_s is None:
+        spread = np.sqrt(np.maximum(pww, 0.0)) / np.maximum(np.abs(w), 1e-300)
+        hit = np.flatnonzero(spread <= tuning.target_spread_initial)
+        first_tracked = int(hit[0]) if hit.size else n - 1
+        converged_usage_s = float(cum_usage[first_tracked])
+    trend = estimate.trend
+    if converged:
+        # one trend point per trend_interval_s of usage since convergence
+        seg = slice(first_tracked, n)
+        acc = trend.pending_s + np.cumsum(dt[seg])
+        ticks = np.floor(acc / tuning.trend_interval_s)
+        pick = np.flatnonzero(np.diff(np.concatenate([[0.0], ticks])) > 0)
+        pending = float(acc[-1] - ticks[-1] * tuning.trend_interval_s) if acc.size else trend.pending_s
+        trend = trend.add(b[seg][pick], w[seg][pick], pending)
+
+    new = ValveEstimate(
+        filter=FilterState(mean=x, cov=p, log_wear_noise=float(log_rho), converged=bool(converged),
+                           repairs=fs.repairs + int(repairs)),
+        usage=usage, trend=trend, last_t=float(t[-1]), last_command_ma=float(u[-1]),
+        samples=estimate.samples + n, converged_usage_s=converged_usage_s,
+        reacquisitions=estimate.reacquisitions + int(reacq))
+    return IngestResult(estimate=new, omega_rad_s=omega, friction=b, wear_rate=w, friction_var=pbb,
+                        wear_rate_var=pww, usage_dt_s=dt, usage_time_s=cum_usage)
+
+
+@dataclass(frozen=True, slots=True)
+class Prognosis:
+    """What the service reports for one valve."""
+
+    samples: int
+    usage_time_s: float
+    last_t: float | None
+    friction_mean: float
+    friction_std: float
+    wear_rate_mean: float
+    wear_rate_std: float
+    moving_fraction: FractionEstimate
+    steady_speed_mean: float
+    steady_speed_std: float
+    stroke_time_s: float
+    max_stroke_time_s: float
+    rul_s: Summary
+    rul_full_motion_s: Summary
+    eol_usage_s: Summary
+    converged: bool
+    converged_usage_s: float | None
+    status: str  # no_data | converging | tracking | end_of_life
+    in_domain: bool
+    unbounded_fraction: float
+    trend_slope: float
+
+    def as_dict(self) -> dict:
+        mf = self.moving_fraction
+        return {
+            "samples": self.samples, "usage_time_s": self.usage_time_s, "last_t": self.last_t,
+            "friction": {"mean": self.friction_mean, "std": self.friction_std},
+            "wear_rate": {"mean": self.wear_rate_mean, "std": self.wear_rate_std},
+            "moving_fraction": {"mean": mf.mean, "p05": mf.p05, "p95": mf.p95},
+            "steady_speed": {"mean": self.steady_speed_mean, "std": self.steady_speed_std},
+            "stroke_time_s": self.stroke_time_s, "max_stroke_time_s": self.max_stroke_time_s,
+            "rul_s": self.rul_s.as_dict(), "rul_full_motion_s": self.rul_full_motion_s.as_dict(),
+            "eol_usage_s": self.eol_usage_s.as_dict(), "converged": self.converged,
+            "converged_usage_s": self.converged_usage_s, "status": self.status,
+            "in_domain": self.in_domain, "unbounded_fraction": self.unbounded_fraction,
+            "wear_trend_slope": self.trend_slope,
+        }
+
+
+def prediction_covariance(fs: FilterState, trend: WearTrend, slope: float, min_rel_std: float) -> np.ndarray:
+    """Covariance of (b, w_b) for prediction, (2, 2).
+
+    Variance control holds w_b's spread at a set relative level to keep the filter tracking;
+    that level is a tuning choice, not a measured uncertainty. Once the trend has enough
+    history, w_b's variance is narrowed to how much the estimate actually wanders about the
+    trend line (floored at ``min_rel_std`` of the mean), keeping the filter's correlation.
+    """
+    cov = fs.cov[2:4, 2:4].copy()
+    resid = trend.residual_wear_var(slope)
+    if resid is None or cov[1, 1] <= 0:
+        return cov
+    var_w = max(resid, (min_rel_std * fs.mean[3]) ** 2)
+    if var_w < cov[1, 1]:
+        scale = math.sqrt(var_w / cov[1, 1])
+        cov[1, :] *= scale
+        cov[:, 1] *= scale
+    return cov
+
+
+def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit | None,
+            estimate: ValveEstimate, *, use_trend: bool = True,
+            draws: tuple[np.ndarray, np.ndarray] | None = None) -> Prognosis:
+    """RUL/EOL of one valve from its estimate (constant work per call).
+
+    ``use_trend=False`` gives the paper's prediction (constant wear rate, eq. 26).
+    """
+    fs = estimate.filter
+    fraction = moving_fraction(estimate.usage, tuning.moving_block_s)
+    slope = estimate.trend.slope(params, tuning.trend_min_span) if use_trend else 0.0
+    cov_bw = prediction_covariance(fs, estimate.trend, slope, tuning.min_wear_rel_std)
+    dist: RulDistribution = rul_distribution(
+        params, surrogate, fs.mean[2:4], cov_bw, fraction, estimate.usage_time_s,
+        trend_slope=slope, rul_cap_s=tuning.rul_cap_s, draws=draws)
+    b_mean = float(fs.mean[2])
+    if estimate.samples == 0:
+        status = "no_data"
+    elif b_mean >= params.eol_friction:
+        status = "end_of_life"
+    elif not fs.converged:
+        status = "converging"
+    else:
+        status = "tracking"
+    speed = float(params.steady_speed(b_mean))
+    return Prognosis(
+        samples=estimate.samples, usage_time_s=estimate.usage_time_s, last_t=estimate.last_t,
+        friction_mean=b_mean, friction_std=float(math.sqrt(max(fs.cov[2, 2], 0.0))),
+        wear_rate_mean=float(fs.mean[3]), wear_rate_std=float(math.sqrt(max(fs.cov[3, 3], 0.0))),
+        moving_fraction=fraction, steady_speed_mean=dist.steady_speed_mean,
+        steady_speed_std=dist.steady_speed_std, stroke_time_s=stroke_time_s(params, speed),
+        max_stroke_time_s=params.max_stroke_time_s, rul_s=dist.rul_s,
+        rul_full_motion_s=dist.rul_full_motion_s, eol_usage_s=dist.eol_usage_s,
+        converged=fs.converged, converged_usage_s=estimate.converged_usage_s, status=status,
+        in_domain=dist.in_domain_fraction >= 0.99 if surrogate is not None else False,
+        unbounded_fraction=dist.unbounded_fraction, trend_slope=slope)
+

@@ -1,0 +1,155 @@
+"""Evaluation harness: run the paper's scenarios through the same ingest/predict path the
+service uses, and score the predictions against the simulator's ground truth.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from prognostics import metrics
+from prognostics.estimate import ingest, initial_estimate, predict
+from prognostics.simulate import Scenario, Simulation, paper_scenarios, simulate
+from prognostics.surrogate import SurrogateFit, fit_surrogate
+from prognostics.ukf import FilterTuning
+from prognostics.valve import ValveParams
+
+ALPHA = 0.25
+WINDOW = (0.25, 0.9)
+
+
+@dataclass(frozen=True, slots=True)
+class PredictionTrace:
+    """Predictions over usage time, arrays of shape (m,)."""
+
+    usage_s: np.ndarray
+    rul_mean: np.ndarray
+    rul_p05: np.ndarray
+    rul_p50: np.ndarray
+    rul_p95: np.ndarray
+
+
+@dataclass(frozen=True, slots=True)
+class ScenarioResult:
+    name: str
+    simulation: Simulation
+    trace: PredictionTrace  # with the learned wear trend (the default predictor)
+    paper_trace: PredictionTrace  # constant wear rate, eq. 26 as in the paper
+    rul_true: np.ndarray  # (m,) true RUL at each prediction
+    usage_s: np.ndarray  # (n,) per-sample usage time, for the estimate traces
+    friction: np.ndarray  # (n,) filter mean and std of b and w_b
+    friction_std: np.ndarray
+    wear_rate: np.ndarray
+    wear_rate_std: np.ndarray
+    moving_fraction: np.ndarray  # (m,) mean of the f_m posterior at each prediction
+    moving_fraction_p05: np.ndarray
+    moving_fraction_p95: np.ndarray
+    compute_s: float  # ingest + prediction wall time
+    metrics: dict
+
+
+def _score(trace: PredictionTrace, rul_true: np.ndarray, eol_true: float) -> dict:
+    mask = metrics.lambda_window(trace.usage_s, eol_true, *WINDOW)
+    ok = metrics.within_alpha(trace.rul_mean, rul_true, ALPHA)
+    upto = trace.usage_s <= WINDOW[1] * eol_true
+    conv = metrics.convergence_time(trace.usage_s[upto], ok[upto])
+    return {
+        "in_alpha": float(np.mean(ok[mask])),
+        "coverage90": metrics.interval_coverage(trace.rul_p05[mask], trace.rul_p95[mask], rul_true[mask]),
+        "rel_width90": metrics.relative_width(trace.rul_p05[mask], trace.rul_p95[mask], rul_true[mask]),
+        "convergence_s": conv,
+        "mean_relative_accuracy": float(np.mean(metrics.relative_accuracy(trace.rul_mean[mask], rul_true[mask]))),
+        "predictions": int(mask.sum()),
+    }
+
+
+def run_scenario(scenario: Scenario, params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit, *,
+                 seed: int, batch_s: float = 10.0,
+                 progress: Callable[[float], None] | None = None) -> ScenarioResult:
+    """Simulate ``scenario``, stream it in batches of ``batch_s`` and predict after each batch."""
+    sim = simulate(scenario, params, rng=np.random.default_rng(seed))
+    if sim.truth.eol_s is None:
+        raise ValueError(f"scenario {scenario.name!r} did not reach end of life within its horizon")
+    tel = sim.telemetry
+    n = tel.t_s.size
+    per_batch = max(1, int(round(batch_s / scenario.sample_period_s)))
+    est = initial_estimate(params, tuning)
+    fr, fr_var, wr, wr_var, us = (np.empty(n) for _ in range(5))
+    rows, paper_rows, fm_rows = [], [], []
+    compute = 0.0
+    for s in range(0, n, per_batch):
+        e = min(s + per_batch, n)
+        started = time.perf_counter()
+        res = ingest(params, tuning, est, tel.t_s[s:e], tel.command_ma[s:e], tel.position_deg[s:e])
+        est = res.estimate
+        prog = predict(params, tuning, surrogate, est)
+        compute += time.perf_counter() - started
+        paper = predict(params, tuning, surrogate, est, use_trend=False)
+        fr[s:e], fr_var[s:e], wr[s:e], wr_var[s:e] = res.friction, res.friction_var, res.wear_rate, res.wear_rate_var
+        us[s:e] = res.usage_time_s
+        r, q = prog.rul_s, paper.rul_s
+        rows.append((est.usage_time_s, r.mean, r.p05, r.p50, r.p95))
+        paper_rows.append((est.usage_time_s, q.mean, q.p05, q.p50, q.p95))
+        fm_rows.append((prog.moving_fraction.mean, prog.moving_fraction.p05, prog.moving_fraction.p95))
+        if progress is not None:
+            progress(e / n)
+
+    def trace(rs: list) -> PredictionTrace:
+        a = np.asarray(rs)
+        return PredictionTrace(usage_s=a[:, 0], rul_mean=a[:, 1], rul_p05=a[:, 2], rul_p50=a[:, 3], rul_p95=a[:, 4])
+
+    tr, ptr = trace(rows), trace(paper_rows)
+    eol = float(sim.truth.eol_s)
+    rul_true = np.maximum(eol - tr.usage_s, 1e-9)
+    m = _score(tr, rul_true, eol)
+    paper_m = _score(ptr, rul_true, eol)
+    m.update({
+        "eol_true_s": eol,
+        "true_moving_fraction": float(np.mean(sim.truth.moving)),
+        "estimated_moving_fraction": float(fm_rows[-1][0]),
+        "filter_converged_s": est.converged_usage_s,
+        "paper": paper_m,
+        "realtime_factor": float(tel.t_s[-1] - tel.t_s[0]) / compute,
+    })
+    fm = np.asarray(fm_rows)
+    return ScenarioResult(name=scenario.name, simulation=sim, trace=tr, paper_trace=ptr, rul_true=rul_true,
+                          usage_s=us, friction=fr, friction_std=np.sqrt(np.maximum(fr_var, 0)), wear_rate=wr,
+                          wear_rate_std=np.sqrt(np.maximum(wr_var, 0)), moving_fraction=fm[:, 0],
+                          moving_fraction_p05=fm[:, 1], moving_fraction_p95=fm[:, 2], compute_s=compute,
+                          metrics=m)
+
+
+@dataclass(frozen=True, slots=True)
+class Evaluation:
+    results: dict[str, ScenarioResult]
+    surrogate: SurrogateFit
+
+    def summary(self) -> dict:
+        """The ``valve-health evaluate --json`` object."""
+        total_telemetry = sum(float(r.simulation.telemetry.t_s[-1]) for r in self.results.values())
+        total_compute = sum(r.compute_s for r in self.results.values())
+        return {
+            "scenarios": {name: r.metrics for name, r in self.results.items()},
+            "surrogate": {"max_rel_error": self.surrogate.max_rel_error,
+                          "rms_rel_error": self.surrogate.rms_rel_error,
+                          "fit_time_s": self.surrogate.fit_time_s, "success": self.surrogate.success},
+            "realtime_factor": total_telemetry / total_compute,
+        }
+
+
+def evaluate(params: ValveParams | None = None, tuning: FilterTuning | None = None, *, seed: int = 1,
+             names: list[str] | None = None,
+             progress: Callable[[str, float], None] | None = None) -> Evaluation:
+    """Run the paper's four scenarios (or ``names`` of them) on ``params``."""
+    params = params or ValveParams()
+    tuning = tuning or FilterTuning()
+    surrogate = fit_surrogate(params)
+    scenarios = paper_scenarios(params)
+    results = {}
+    for i, name in enumerate(names or list(scenarios)):
+        cb = (lambda f, name=name: progress(name, f)) if progress is not None else None
+        results[name] = run_scenario(scenarios[name], params, tuning, surrogate, seed=seed + i, progress=cb)
+    return Evaluation(results=results, surrogate=surrogate)

@@ -1,0 +1,351 @@
+"""Unscented Kalman filter for joint estimation of [theta, omega, b, w_b] on the lumped model,
+with variance control of the wear parameter (Daigle & Goebel 2013).
+
+The per-sample work (sigma points, propagation with substeps, update, variance control) is
+one compiled loop over a batch; the Python side only packs and unpacks values.
+
+Sigma points are van der Merwe's scaled set. The update reuses the propagated sigma points,
+as filterpy 1.4.5 and NASA's MATLAB UKF do (filterpy 2.x re-draws them from the prior).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+from numba import njit
+
+from prognostics.errors import ValveModelError
+from prognostics.valve import DEG_PER_RAD, lumped_transition
+
+N_STATE = 4
+I_THETA, I_OMEGA, I_FRICTION, I_WEAR = range(N_STATE)
+
+# Layout of the packed tuning vector handed to the compiled loop.
+(T_Q_THETA, T_Q_OMEGA, T_Q_FRICTION, T_MEAS_VAR, T_GAP, T_MAX_SUBSTEP, T_OMEGA0_VAR,
+ T_TARGET_INITIAL, T_TARGET_FINAL, T_VC_GAIN, T_LOG_RHO_MIN, T_LOG_RHO_MAX) = range(12)
+TUNING_VECTOR_SIZE = 12
+
+
+@dataclass(frozen=True, slots=True)
+class FilterTuning:
+    """Filter settings of a valve model. Rates are per second of usage time."""
+
+    initial_wear_rate: float = 2.0e-3  # prior mean of w_b, s/rad^2
+    initial_wear_rel_std: float = 1.0  # prior std of w_b over its mean
+    initial_friction_rel_std: float = 0.1  # prior std of b over the nominal friction
+    initial_speed_std: float = 0.05  # prior std of omega, rad/s
+    process_noise_position: float = 1e-7  # rad^2/s
+    process_noise_speed: float = 1e-3  # (rad/s)^2/s
+    process_noise_friction: float = 1e-10  # (N m s/rad)^2/s, relative to b^2 (see below)
+    target_spread_initial: float = 0.5  # relative std of w_b controlled to until reached
+    target_spread_final: float = 0.15  # ... and afterwards
+    spread_gain: float = 0.05  # variance-control gain, 1/s
+    initial_wear_noise: float = 1e-3  # initial relative std of w_b's random walk, 1/sqrt(s)
+    gap_s: float = 0.5  # a longer gap between samples is not usage time
+    max_substep_s: float = 0.01  # integration substep bound
+    sigma_alpha: float = 1.0
+    sigma_beta: float = 2.0
+    sigma_kappa: float = 0.0
+    moving_block_s: float = 600.0  # block length for the moving-fraction spread, s
+    trend_interval_s: float = 10.0  # usage time between wear-trend samples, s
+    trend_min_span: float = 0.1  # friction span (share of new-to-EOL) before the trend is used
+    min_wear_rel_std: float = 0.02  # floor of w_b's relative std used for prediction
+    rul_cap_s: float = 1.0e9  # RUL reported for draws that never reach EOL (w_b <= 0), s
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+                raise ValveModelError(f"tuning {f.name} must be a finite number, was {value!r}")
+        positive = ("initial_wear_rate", "initial_wear_rel_std", "initial_friction_rel_std",
+                    "initial_speed_std", "process_noise_position", "process_noise_speed",
+                    "target_spread_initial", "target_spread_final", "spread_gain",
+                    "initial_wear_noise", "gap_s", "max_substep_s", "sigma_alpha",
+                    "moving_block_s", "trend_interval_s", "min_wear_rel_std", "rul_cap_s")
+        for name in positive:
+            if getattr(self, name) <= 0:
+                raise ValveModelError(f"tuning {name} must be positive, was {getattr(self, name)!r}")
+        if self.process_noise_friction < 0:
+            raise ValveModelError(
+                f"tuning process_noise_friction must be non-negative, was {self.process_noise_friction!r}")
+        if self.target_spread_final > self.target_spread_initial:
+            raise ValveModelError(
+                f"tuning target_spread_final must not exceed target_spread_initial "
+                f"({self.target_spread_initial!r}), was {self.target_spread_final!r}")
+        if N_STATE + self.sigma_lambda <= 0:
+            raise ValveModelError(
+                f"tuning sigma points need alpha^2 (n + kappa) > 0, were alpha={self.sigma_alpha!r}, "
+                f"kappa={self.sigma_kappa!r}")
+
+    @property
+    def sigma_lambda(self) -> float:
+        return self.sigma_alpha**2 * (N_STATE + self.sigma_kappa) - N_STATE
+
+    def weights(self) -> tuple[float, np.ndarray, np.ndarray]:
+        """(lambda, Wm, Wc) of the scaled sigma points, shapes (), (2n+1,), (2n+1,)."""
+        return merwe_weights(N_STATE, self.sigma_alpha, self.sigma_beta, self.sigma_kappa)
+
+    def tuning_vector(self, measurement_var_deg2: float) -> np.ndarray:
+        v = np.empty(TUNING_VECTOR_SIZE)
+        v[T_Q_THETA] = self.process_noise_position
+        v[T_Q_OMEGA] = self.process_noise_speed
+        v[T_Q_FRICTION] = self.process_noise_friction
+        v[T_MEAS_VAR] = measurement_var_deg2
+        v[T_GAP] = self.gap_s
+        v[T_MAX_SUBSTEP] = self.max_substep_s
+        v[T_OMEGA0_VAR] = self.initial_speed_std**2
+        v[T_TARGET_INITIAL] = self.target_spread_initial
+        v[T_TARGET_FINAL] = self.target_spread_final
+        v[T_VC_GAIN] = self.spread_gain
+        v[T_LOG_RHO_MIN] = math.log(1e-7)
+        v[T_LOG_RHO_MAX] = math.log(1.0)
+        return v
+
+    def as_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+def merwe_weights(n: int, alpha: float, beta: float, kappa: float) -> tuple[float, np.ndarray, np.ndarray]:
+    """Weights of van der Merwe's scaled sigma points (as filterpy's MerweScaledSigmaPoints)."""
+    lam = alpha**2 * (n + kappa) - n
+    c = 0.5 / (n + lam)
+    wm = np.full(2 * n + 1, c)
+    wc = np.full(2 * n + 1, c)
+    wm[0] = lam / (n + lam)
+    wc[0] = lam / (n + lam) + (1.0 - alpha**2 + beta)
+    return lam, wm, wc
+
+
+@dataclass(frozen=True, slots=True)
+class FilterState:
+    """The filter as a value: mean (4,), covariance (4, 4) and variance-control state."""
+
+    mean: np.ndarray
+    cov: np.ndarray
+    log_wear_noise: float  # log of the relative std rate of w_b's random walk, log(1/sqrt(s))
+    converged: bool  # the initial relative spread has been reached
+    repairs: int = 0  # times the covariance had to be repaired
+
+    def to_dict(self) -> dict:
+        return {"mean": self.mean.tolist(), "cov": self.cov.tolist(),
+                "log_wear_noise": self.log_wear_noise, "converged": self.converged,
+                "repairs": self.repairs}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "FilterState":
+        return cls(mean=np.asarray(d["mean"], dtype=np.float64).reshape(N_STATE),
+                   cov=np.asarray(d["cov"], dtype=np.float64).reshape(N_STATE, N_STATE),
+                   log_wear_noise=float(d["log_wear_noise"]), converged=bool(d["converged"]),
+                   repairs=int(d.get("repairs", 0)))
+
+
+# -- compiled kernels ----------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def cholesky_lower(a, out):
+    """Lower Cholesky factor of a small SPD matrix into ``out``; False if not positive definite."""
+    n = a.shape[0]
+    for i in range(n):
+        for j in range(n):
+            out[i, j] = 0.0
+    for j in range(n):
+        s = a[j, j]
+        for k in range(j):
+            s -= out[j, k] * out[j, k]
+        if not s > 0.0:
+            return False
+        d = math.sqrt(s)
+        out[j, j] = d
+        for i in range(j + 1, n):
+            s = a[i, j]
+            for k in range(j):
+                s -= out[i, k] * out[j, k]
+            out[i, j] = s / d
+    return True
+
+
+@njit(cache=True)
+def repair_covariance(p):
+    """Make ``p`` symmetric positive definite in place, keeping its variances' scales.
+
+    Works on the correlation matrix so that states of very different magnitude (theta in rad,
+    w_b ~ 1e-3) are treated alike: eigenvalues are floored at 1e-9.
+    """
+    n = p.shape[0]
+    d = np.empty(n)
+    for i in range(n):
+        d[i] = math.sqrt(max(p[i, i], 1e-300))
+    c = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            c[i, j] = 0.5 * (p[i, j] + p[j, i]) / (d[i] * d[j])
+    vals, vecs = np.linalg.eigh(c)
+    for i in range(n):
+        vals[i] = max(vals[i], 1e-9)
+    c2 = (vecs * vals) @ vecs.T
+    for i in range(n):
+        for j in range(n):
+            p[i, j] = c2[i, j] * d[i] * d[j]
+
+
+@njit(cache=True)
+def sigma_points(x, p, lam, out, work):
+    """Scaled sigma points of N(x, p) into ``out`` (2n+1, n); False if p is not PD."""
+    n = x.shape[0]
+    scaled = (n + lam) * p
+    if not cholesky_lower(scaled, work):
+        return False
+    for j in range(n):
+        out[0, j] = x[j]
+    for k in range(n):
+        for j in range(n):
+            out[k + 1, j] = x[j] + work[j, k]
+            out[n + k + 1, j] = x[j] - work[j, k]
+    return True
+
+
+@njit(cache=True)
+def ukf_predict_update(x, p, q, theta_d, z_deg, r_var, dt, n_sub, model, lam, wm, wc, sig, sig_f, work):
+    """One filter step in place: propagate sigma points over dt, then update with z_deg.
+
+    x (4,), p (4, 4), q (4, 4) process noise for this step; returns False when p had to be
+    repaired before drawing sigma points.
+    """
+    n = x.shape[0]
+    m = 2 * n + 1
+    ok = sigma_points(x, p, lam, sig, work)
+    if not ok:
+        repair_covariance(p)
+        sigma_points(x, p, lam, sig, work)
+    out = np.empty(n)
+    for i in range(m):
+        lumped_transition(sig[i], theta_d, dt, n_sub, model, out)
+        for j in range(n):
+            sig_f[i, j] = out[j]
+    # unscented transform of the propagated points (prior)
+    for j in range(n):
+        s = 0.0
+        for i in range(m):
+            s += wm[i] * sig_f[i, j]
+        x[j] = s
+    for a in range(n):
+        for b in range(n):
+            s = 0.0
+            for i in range(m):
+                s += wc[i] * (sig_f[i, a] - x[a]) * (sig_f[i, b] - x[b])
+            p[a, b] = s + q[a, b]
+    # measurement: y = theta in degrees (eq. 15), through the same sigma points
+    zp = 0.0
+    for i in range(m):
+        zp += wm[i] * sig_f[i, 0] * 180.0 / math.pi
+    s_zz = r_var
+    pxz = np.zeros(n)
+    for i in range(m):
+        dz = sig_f[i, 0] * 180.0 / math.pi - zp
+        s_zz += wc[i] * dz * dz
+        for a in range(n):
+            pxz[a] += wc[i] * (sig_f[i, a] - x[a]) * dz
+    innovation = z_deg - zp
+    for a in range(n):
+        x[a] += pxz[a] / s_zz * innovation
+    for a in range(n):
+        for b in range(n):
+            p[a, b] -= pxz[a] * pxz[b] / s_zz
+    # keep p exactly symmetric; rounding otherwise accumulates over 1e5+ steps
+    for a in range(n):
+        for b in range(a + 1, n):
+            v = 0.5 * (p[a, b] + p[b, a])
+            p[a, b] = v
+            p[b, a] = v
+    return ok
+
+
+@njit(cache=True)
+def run_filter(x, p, log_rho, converged, t_prev, u_prev, t, theta_d, z_deg, model, tun, lam, wm, wc,
+               omega_out, b_out, w_out, pbb_out, pww_out, dt_out):
+    """Filter a batch in place; returns (log_rho, converged, repairs, reacquisitions).
+
+    ``t_prev`` is NaN before the first sample ever. The command in effect over
+    (t[k-1], t[k]] is the one logged at t[k-1] (``u_prev`` carries it across batches).
+    ``dt_out[k]`` is the usage time ending at sample k (0 after a gap or at the start).
+    """
+    n_state = x.shape[0]
+    m = 2 * n_state + 1
+    sig = np.empty((m, n_state))
+    sig_f = np.empty((m, n_state))
+    work = np.empty((n_state, n_state))
+    q = np.zeros((n_state, n_state))
+    gap = tun[T_GAP]
+    max_sub = tun[T_MAX_SUBSTEP]
+    r_var = tun[T_MEAS_VAR]
+    gain = tun[T_VC_GAIN]
+    repairs = 0
+    reacq = 0
+    prev_t = t_prev
+    prev_u = u_prev
+    for k in range(t.shape[0]):
+        dt = t[k] - prev_t
+        if not (dt <= gap):  # first sample ever, or a gap: re-acquire position and speed
+            x[0] = z_deg[k] * math.pi / 180.0
+            x[1] = 0.0
+            for j in range(n_state):
+                if j > 1:
+                    p[0, j] = 0.0
+                    p[j, 0] = 0.0
+                    p[1, j] = 0.0
+                    p[j, 1] = 0.0
+            p[0, 1] = 0.0
+            p[1, 0] = 0.0
+            p[0, 0] = r_var * (math.pi / 180.0) ** 2
+            p[1, 1] = tun[T_OMEGA0_VAR]
+            dt_out[k] = 0.0
+            reacq += 1
+        else:
+            n_sub = max(1, int(math.ceil(dt / max_sub - 1e-9)))
+            rho = math.exp(log_rho)
+            q[0, 0] = tun[T_Q_THETA] * dt
+            q[1, 1] = tun[T_Q_OMEGA] * dt
+            q[2, 2] = tun[T_Q_FRICTION] * x[2] * x[2] * dt
+            q[3, 3] = (rho * x[3]) ** 2 * dt
+            if not ukf_predict_update(x, p, q, prev_u, z_deg[k], r_var, dt, n_sub, model, lam, wm, wc,
+                                      sig, sig_f, work):
+                repairs += 1
+            # variance control of w_b's relative spread (Daigle & Goebel 2013)
+            spread = math.sqrt(max(p[3, 3], 0.0)) / max(abs(x[3]), 1e-300)
+            if not converged and spread <= tun[T_TARGET_INITIAL]:
+                converged = True
+            target = tun[T_TARGET_FINAL] if converged else tun[T_TARGET_INITIAL]
+            log_rho += gain * dt * (target - spread) / target
+            log_rho = min(max(log_rho, tun[T_LOG_RHO_MIN]), tun[T_LOG_RHO_MAX])
+            dt_out[k] = dt
+        omega_out[k] = x[1]
+        b_out[k] = x[2]
+        w_out[k] = x[3]
+        pbb_out[k] = p[2, 2]
+        pww_out[k] = p[3, 3]
+        prev_t = t[k]
+        prev_u = theta_d[k]
+    return log_rho, converged, repairs, reacq
+
+
+def initial_filter_state(nominal_friction: float, tuning: FilterTuning) -> FilterState:
+    """Prior before the first sample; position and speed are set from the first measurement."""
+    mean = np.array([0.0, 0.0, nominal_friction, tuning.initial_wear_rate])
+    cov = np.diag([1e-4, tuning.initial_speed_std**2,
+                   (tuning.initial_friction_rel_std * nominal_friction) ** 2,
+                   (tuning.initial_wear_rel_std * tuning.initial_wear_rate) ** 2])
+    return FilterState(mean=mean, cov=cov, log_wear_noise=math.log(tuning.initial_wear_noise),
+                       converged=False)
+
+
+def measurement_variance_deg2(position_noise_deg: float) -> float:
+    return position_noise_deg**2
+
+
+__all__ = [
+    "DEG_PER_RAD", "FilterState", "FilterTuning", "N_STATE", "cholesky_lower", "initial_filter_state",
+    "merwe_weights", "repair_covariance", "run_filter", "sigma_points", "ukf_predict_update",
+]
