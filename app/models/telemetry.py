@@ -5,11 +5,11 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import BigInteger, DateTime, Float, ForeignKey, Index, Integer, LargeBinary, String, UniqueConstraint
+from sqlalchemy import BigInteger, Float, ForeignKey, Index, Integer, LargeBinary, String, UniqueConstraint
 from sqlalchemy.orm import Mapped, mapped_column
 
 from app.db import Base
-from app.models.types import BigId, JsonType, utcnow
+from app.models.types import BigId, JsonType, UtcDateTime, utcnow
 
 
 class TelemetryBatch(Base):
@@ -33,7 +33,7 @@ class TelemetryBatch(Base):
     command_ma: Mapped[bytes] = mapped_column(LargeBinary, nullable=False)
     position_deg: Mapped[bytes] = mapped_column(LargeBinary, nullable=False)
     model_version: Mapped[int] = mapped_column(Integer, nullable=False)
-    received_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow, nullable=False)
+    received_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow, nullable=False)
 
 
 class PrognosisSnapshot(Base):
@@ -52,4 +52,4 @@ class PrognosisSnapshot(Base):
     model_version: Mapped[int] = mapped_column(Integer, nullable=False)
     rul_p50_s: Mapped[float | None] = mapped_column(Float)
     prognosis: Mapped[dict[str, Any]] = mapped_column(JsonType, nullable=False)
-    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow, nullable=False)
+    created_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow, nullable=False)

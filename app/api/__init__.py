@@ -1,0 +1,1 @@
+"""The HTTP layer: dependencies (auth, body limit), thin route handlers, error translation."""

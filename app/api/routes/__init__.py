@@ -1,0 +1,1 @@
+"""Thin route handlers: validate, call one service function, return a schema."""

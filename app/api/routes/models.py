@@ -1,0 +1,29 @@
+"""``/models/{model_id}``: valve model parameters, version and surrogate state."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Path, Response, status
+
+from app.api.deps import AdminAccess, DbDep, ReadAccess
+from app.schemas.telemetry import ID_PATTERN
+from app.schemas.valve_model import ValveModelIn, ValveModelOut
+from app.services import valve_models as service
+
+router = APIRouter(prefix="/models", tags=["models"])
+ModelId = Annotated[str, Path(pattern=ID_PATTERN)]
+
+
+@router.put("/{model_id}", response_model=ValveModelOut,
+            responses={201: {"model": ValveModelOut, "description": "created"}})
+def put_model(model_id: ModelId, body: ValveModelIn, _: AdminAccess, db: DbDep,
+              response: Response) -> dict:
+    view, created = service.put_model(db, model_id=model_id, physics=body.physics(), tuning=body.tuning)
+    response.status_code = status.HTTP_201_CREATED if created else status.HTTP_200_OK
+    return view
+
+
+@router.get("/{model_id}", response_model=ValveModelOut)
+def get_model(model_id: ModelId, _: ReadAccess, db: DbDep) -> dict:
+    return service.get_model(db, model_id=model_id)

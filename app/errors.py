@@ -1,0 +1,49 @@
+"""The service's error hierarchy; ``app/api/errors.py`` maps each class to an HTTP status."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+Loc = Sequence[str | int]
+
+
+class ServiceError(Exception):
+    """Base class; ``message`` names the offending field or resource and its value."""
+
+    def __init__(self, message: str, *, loc: Loc | None = None, type_: str | None = None) -> None:
+        super().__init__(message)
+        self.message = message
+        self.loc = tuple(loc) if loc is not None else None
+        self.type = type_ or self.default_type
+
+    default_type = "service_error"
+
+    def detail(self) -> list[dict[str, Any]]:
+        """FastAPI's validation-error shape, so clients parse every 4xx the same way."""
+        item: dict[str, Any] = {"msg": self.message, "type": self.type}
+        if self.loc is not None:
+            item["loc"] = list(self.loc)
+        return [item]
+
+
+class NotFound(ServiceError):
+    default_type = "not_found"
+
+
+class InvalidInput(ServiceError):
+    default_type = "value_error"
+
+
+class PayloadTooLarge(ServiceError):
+    default_type = "too_large"
+
+
+class StaleBatch(ServiceError):
+    """A batch starts at or before the valve's last accepted sample."""
+
+    default_type = "stale_batch"
+
+
+class Conflict(ServiceError):
+    default_type = "conflict"

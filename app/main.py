@@ -1,0 +1,58 @@
+"""``create_app()``: routers, error handlers and the lifespan (database, optional refit worker)."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+
+from app.api import errors
+from app.api.routes import health, maintenance, models, telemetry, valves
+from app.db import Database
+from app.settings import Settings, get_settings
+
+API_PREFIX = "/api/v1"
+log = logging.getLogger("valve_health")
+
+
+def create_app(settings: Settings | None = None, *, start_worker: bool = False,
+               apply_migrations: bool = False) -> FastAPI:
+    """The ASGI app. ``serve`` passes ``start_worker``/``apply_migrations``; tests leave them off."""
+    settings = settings or get_settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        if apply_migrations:
+            from app.schema import upgrade
+
+            upgrade(settings.database_url)
+        db = Database.from_url(settings.database_url,
+                               sqlite_busy_timeout_ms=settings.sqlite_busy_timeout_ms)
+        app.state.db = db
+        worker = None
+        if start_worker:
+            from app.worker import WorkerThread
+
+            worker = WorkerThread(db, poll_s=settings.worker_poll_s, lease_s=settings.job_lease_s)
+            worker.start()
+        try:
+            yield
+        finally:
+            if worker is not None:
+                worker.stop()
+            db.dispose()
+
+    app = FastAPI(
+        title="valve-health",
+        version="0.1.0",
+        summary="Fleet prognostics for rotary valve actuators: telemetry in, RUL/EOL out.",
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    errors.register(app)
+    app.include_router(health.router)
+    for router in (models.router, valves.router, telemetry.router, maintenance.router):
+        app.include_router(router, prefix=API_PREFIX)
+    return app

@@ -1,0 +1,1 @@
+"""The only code that builds SQL: one module per aggregate, functions take a Session."""

@@ -1,0 +1,72 @@
+"""The refit job queue. Claims use ``FOR UPDATE SKIP LOCKED`` on PostgreSQL so any number of
+workers can poll; on SQLite the write transaction (BEGIN IMMEDIATE) serializes claimers."""
+
+from __future__ import annotations
+
+from datetime import datetime, timedelta
+
+from sqlalchemy import and_, or_, select, update
+from sqlalchemy.orm import Session
+
+from app.models import RefitJob
+from app.models.types import utcnow
+
+
+def enqueue(session: Session, *, model_id: str, model_version: int) -> RefitJob:
+    job = RefitJob(model_id=model_id, model_version=model_version, status="queued", attempts=0,
+                   created_at=utcnow())
+    session.add(job)
+    session.flush()
+    return job
+
+
+def supersede_queued(session: Session, model_id: str, *, below_version: int) -> None:
+    session.execute(
+        update(RefitJob)
+        .where(RefitJob.model_id == model_id, RefitJob.model_version < below_version,
+               RefitJob.status == "queued")
+        .values(status="superseded", finished_at=utcnow())
+    )
+
+
+def claim_next(session: Session, *, worker_id: str, lease_s: float,
+               now: datetime | None = None) -> RefitJob | None:
+    """Mark the oldest claimable job running for ``worker_id`` and return it (None: queue empty).
+
+    A job left running longer than ``lease_s`` (its worker died) is claimable again.
+    """
+    now = now or utcnow()
+    stale = now - timedelta(seconds=lease_s)
+    stmt = (
+        select(RefitJob)
+        .where(or_(RefitJob.status == "queued",
+                   and_(RefitJob.status == "running", RefitJob.claimed_at < stale)))
+        .order_by(RefitJob.id)
+        .limit(1)
+        .with_for_update(skip_locked=True)
+    )
+    job = session.scalars(stmt).one_or_none()
+    if job is None:
+        return None
+    job.status = "running"
+    job.claimed_by = worker_id
+    job.claimed_at = now
+    job.attempts += 1
+    session.flush()
+    return job
+
+
+def get(session: Session, job_id: int) -> RefitJob | None:
+    return session.get(RefitJob, job_id)
+
+
+def finish(session: Session, job_id: int, *, status: str, error: str | None = None) -> None:
+    session.execute(
+        update(RefitJob).where(RefitJob.id == job_id)
+        .values(status=status, error=error, finished_at=utcnow())
+    )
+
+
+def list_for_model(session: Session, model_id: str) -> list[RefitJob]:
+    return list(session.scalars(select(RefitJob).where(RefitJob.model_id == model_id)
+                                .order_by(RefitJob.id)))

@@ -1,0 +1,53 @@
+"""Telemetry batches (packed samples) and prognosis snapshots."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from typing import Any
+
+from sqlalchemy import insert, select
+from sqlalchemy.orm import Session
+
+from app.models import PrognosisSnapshot, TelemetryBatch
+
+
+def existing_batch_ids(session: Session, keys: Iterable[tuple[str, str]]) -> set[tuple[str, str]]:
+    """Which (valve_id, batch_id) pairs are already stored."""
+    by_valve: dict[str, set[str]] = {}
+    for valve_id, batch_id in keys:
+        by_valve.setdefault(valve_id, set()).add(batch_id)
+    found: set[tuple[str, str]] = set()
+    for valve_id, ids in by_valve.items():
+        rows = session.execute(
+            select(TelemetryBatch.valve_id, TelemetryBatch.batch_id)
+            .where(TelemetryBatch.valve_id == valve_id, TelemetryBatch.batch_id.in_(sorted(ids)))
+        )
+        found.update((r[0], r[1]) for r in rows)
+    return found
+
+
+def insert_batches(session: Session, rows: Sequence[dict[str, Any]]) -> None:
+    if rows:
+        session.execute(insert(TelemetryBatch), list(rows))
+
+
+def insert_snapshots(session: Session, rows: Sequence[dict[str, Any]]) -> None:
+    if rows:
+        session.execute(insert(PrognosisSnapshot), list(rows))
+
+
+def batches_for(session: Session, valve_id: str) -> list[TelemetryBatch]:
+    """Every accepted batch of a valve in time order (for replay and refits)."""
+    return list(session.scalars(
+        select(TelemetryBatch).where(TelemetryBatch.valve_id == valve_id).order_by(TelemetryBatch.t0)
+    ))
+
+
+def snapshots(session: Session, valve_id: str, *, since: float | None,
+              limit: int) -> list[PrognosisSnapshot]:
+    stmt = select(PrognosisSnapshot).where(PrognosisSnapshot.valve_id == valve_id)
+    if since is not None:
+        stmt = stmt.where(PrognosisSnapshot.last_t > since)
+    return list(session.scalars(stmt.order_by(PrognosisSnapshot.last_t).limit(limit)))
+
+

@@ -1,0 +1,69 @@
+"""Valves: registration, row locks for ingestion, fleet listing and the maintenance query."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Any
+
+from sqlalchemy import ColumnElement, func, select
+from sqlalchemy.orm import Session
+
+from app.models import Valve
+from app.models.types import utcnow
+
+SORT_COLUMNS = {
+    "valve_id": Valve.valve_id,
+    "rul": Valve.rul_p50_s,
+    "rul_p10": Valve.rul_p10_s,
+    "usage_time_s": Valve.usage_time_s,
+    "site": Valve.site,
+}
+
+
+def get(session: Session, valve_id: str) -> Valve | None:
+    return session.get(Valve, valve_id)
+
+
+def lock(session: Session, valve_ids: Iterable[str]) -> dict[str, Valve]:
+    """Load and row-lock valves (in id order, so concurrent requests cannot deadlock)."""
+    ids = sorted(set(valve_ids))
+    rows = session.scalars(
+        select(Valve).where(Valve.valve_id.in_(ids)).order_by(Valve.valve_id).with_for_update()
+    )
+    return {row.valve_id: row for row in rows}
+
+
+def add(session: Session, *, valve_id: str, model_id: str, label: str | None, site: str | None) -> Valve:
+    now = utcnow()
+    row = Valve(valve_id=valve_id, model_id=model_id, label=label, site=site, samples=0,
+                batches=0, usage_time_s=0.0, created_at=now, updated_at=now)
+    session.add(row)
+    session.flush()
+    return row
+
+
+def list_page(session: Session, *, site: str | None, sort: str, limit: int,
+              offset: int) -> tuple[list[Valve], int]:
+    descending = sort.startswith("-")
+    column = SORT_COLUMNS[sort.lstrip("-")]
+    where: list[ColumnElement[bool]] = []
+    if site is not None:
+        where.append(Valve.site == site)
+    order = (column.desc() if descending else column.asc()).nulls_last()
+    rows = session.scalars(
+        select(Valve).where(*where).order_by(order, Valve.valve_id).limit(limit).offset(offset)
+    )
+    total = session.scalar(select(func.count()).select_from(Valve).where(*where))
+    return list(rows), int(total or 0)
+
+
+def due(session: Session, *, horizon_s: float, quantile: Any, site: str | None,
+        limit: int) -> list[tuple[Valve, float]]:
+    """Valves whose RUL quantile expression ``quantile`` (a column expression) is <= horizon."""
+    where: list[ColumnElement[bool]] = [quantile <= horizon_s, Valve.rul_p05_s <= horizon_s]
+    if site is not None:
+        where.append(Valve.site == site)
+    rows = session.execute(
+        select(Valve, quantile.label("q")).where(*where).order_by(quantile, Valve.valve_id).limit(limit)
+    )
+    return [(row[0], float(row[1])) for row in rows]

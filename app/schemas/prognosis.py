@@ -1,0 +1,68 @@
+"""The prognosis as the API returns it: the library's ``Prognosis.as_dict()`` plus valve_id and
+model_version. Non-finite numbers (e.g. an unbounded RUL) are sent as null."""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class MeanStd(BaseModel):
+    mean: float | None
+    std: float | None
+
+
+class Fraction(BaseModel):
+    model_config = ConfigDict(extra="allow")
+
+    mean: float | None
+    p05: float | None = None
+    p95: float | None = None
+
+
+class Quantiles(BaseModel):
+    model_config = ConfigDict(extra="allow")
+
+    mean: float | None
+    p05: float | None
+    p50: float | None
+    p95: float | None
+
+
+class Prognosis(BaseModel):
+    """RUL and EOL are in usage time (eqs. 20-21); ``rul_full_motion_s`` is RUL_100%."""
+
+    model_config = ConfigDict(extra="allow")
+
+    valve_id: str
+    model_version: int
+    surrogate_version: int | None = Field(
+        None, description="model version whose surrogate produced the RUL; null: direct simulation")
+    samples: int
+    usage_time_s: float
+    last_t: float | None
+    friction: MeanStd
+    wear_rate: MeanStd
+    moving_fraction: Fraction
+    steady_speed: MeanStd = Field(description="rad/s")
+    stroke_time_s: float | None
+    rul_s: Quantiles
+    rul_full_motion_s: Quantiles
+    eol_usage_s: Quantiles
+    converged: bool
+    status: str
+    in_domain: bool | None = None
+
+
+class Snapshot(BaseModel):
+    last_t: float
+    usage_time_s: float
+    samples: int
+    model_version: int
+    prognosis: Prognosis
+
+
+class History(BaseModel):
+    valve_id: str
+    items: list[Snapshot]
+    next_since: float | None = Field(
+        None, description="pass as since= to get the next page; null when this page is the last")

@@ -1,0 +1,246 @@
+"""Telemetry request bodies: parsed with orjson straight into float64 arrays and validated with
+vectorized checks (a pydantic ``list[float]`` is far slower at 100k samples); every error names
+the field, the sample index and the problem."""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import orjson
+from pydantic import BaseModel, ConfigDict, Field
+
+from app.errors import InvalidInput, Loc, PayloadTooLarge
+
+ARRAY_FIELDS = ("t", "command_ma", "position_deg")
+BATCH_FIELDS = frozenset((*ARRAY_FIELDS, "batch_id"))
+FLEET_BATCH_FIELDS = BATCH_FIELDS | {"valve_id"}
+MAX_BATCH_ID_LENGTH = 128
+ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._:\-]{0,63}$"
+_ID_RE = re.compile(ID_PATTERN)
+_NUMBER_TYPES = frozenset((float, int))
+
+
+@dataclass(frozen=True, slots=True)
+class TelemetryLimits:
+    max_samples: int = 100_000
+    command_ma_min: float = 3.6
+    command_ma_max: float = 21.0
+    position_deg_min: float = -20.0
+    position_deg_max: float = 110.0
+    max_batches: int = 10_000
+
+    @classmethod
+    def from_settings(cls, settings) -> "TelemetryLimits":
+        return cls(
+            max_samples=settings.max_batch_samples,
+            command_ma_min=settings.command_ma_min,
+            command_ma_max=settings.command_ma_max,
+            position_deg_min=settings.position_deg_min,
+            position_deg_max=settings.position_deg_max,
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class TelemetryBatch:
+    """One validated batch: equal-length float64 arrays, t strictly increasing."""
+
+    valve_id: str
+    batch_id: str | None
+    t_s: np.ndarray
+    command_ma: np.ndarray
+    position_deg: np.ndarray
+    loc: tuple[str | int, ...] = ("body",)  # where the batch sits in the request
+
+    @property
+    def n(self) -> int:
+        return int(self.t_s.shape[0])
+
+
+def _loads(body: bytes) -> Any:
+    if not body:
+        raise InvalidInput("request body is empty; expected a JSON object", loc=("body",),
+                           type_="json_invalid")
+    try:
+        return orjson.loads(body)
+    except orjson.JSONDecodeError as exc:
+        raise InvalidInput(f"request body is not valid JSON: {exc}", loc=("body",),
+                           type_="json_invalid") from exc
+
+
+def _float_array(value: Any, loc: Loc, limits: TelemetryLimits) -> np.ndarray:
+    field = loc[-1]
+    if not isinstance(value, list):
+        raise InvalidInput(f"{field} must be an array of numbers, was {type(value).__name__}",
+                           loc=loc, type_="list_type")
+    if not value:
+        raise InvalidInput(f"{field} must contain at least 1 sample, was empty", loc=loc,
+                           type_="too_short")
+    if len(value) > limits.max_samples:
+        raise PayloadTooLarge(
+            f"{field} has {len(value)} samples; a batch holds at most {limits.max_samples}",
+            loc=loc,
+        )
+    # JSON true/false and numeric strings would convert silently; check element types in C
+    if not set(map(type, value)) <= _NUMBER_TYPES:
+        for index, item in enumerate(value):
+            if type(item) not in _NUMBER_TYPES:
+                raise InvalidInput(f"{field}[{index}] must be a number, was {item!r}",
+                                   loc=(*loc, index), type_="float_type")
+    try:
+        array = np.array(value, dtype=np.float64)
+    except OverflowError as exc:  # an integer beyond float64
+        raise InvalidInput(f"{field} holds a number too large for float64: {exc}", loc=loc,
+                           type_="finite_number") from exc
+    bad = ~np.isfinite(array)
+    if bad.any():
+        index = int(np.argmax(bad))
+        raise InvalidInput(f"{field}[{index}] must be finite, was {value[index]!r}",
+                           loc=(*loc, index), type_="finite_number")
+    return array
+
+
+def _check_band(array: np.ndarray, lo: float, hi: float, loc: Loc, unit: str, why: str) -> None:
+    outside = (array < lo) | (array > hi)
+    if outside.any():
+        index = int(np.argmax(outside))
+        field = loc[-1]
+        raise InvalidInput(
+            f"{field}[{index}] = {array[index]!r} {unit} is outside {lo:g}..{hi:g} {unit} ({why})",
+            loc=(*loc, index), type_="out_of_range",
+        )
+
+
+def _check_id(value: Any, loc: Loc, what: str) -> str:
+    if not isinstance(value, str) or not _ID_RE.match(value):
+        raise InvalidInput(
+            f"{what} must be 1-64 characters of letters, digits and . _ : - (starting with a "
+            f"letter or digit), was {value!r}", loc=loc, type_="string_pattern_mismatch")
+    return value
+
+
+def _batch(obj: Any, loc: Loc, limits: TelemetryLimits, *, valve_id: str | None) -> TelemetryBatch:
+    if not isinstance(obj, dict):
+        raise InvalidInput(f"a telemetry batch must be a JSON object, was {type(obj).__name__}",
+                           loc=loc, type_="dict_type")
+    allowed = BATCH_FIELDS if valve_id is not None else FLEET_BATCH_FIELDS
+    unknown = sorted(set(obj) - allowed)
+    if unknown:
+        raise InvalidInput(f"unknown field {unknown[0]!r}; a batch has {', '.join(sorted(allowed))}",
+                           loc=(*loc, unknown[0]), type_="extra_forbidden")
+    if valve_id is None:
+        if "valve_id" not in obj:
+            raise InvalidInput("valve_id is required", loc=(*loc, "valve_id"), type_="missing")
+        valve_id = _check_id(obj["valve_id"], (*loc, "valve_id"), "valve_id")
+    batch_id = obj.get("batch_id")
+    if batch_id is not None and (
+        not isinstance(batch_id, str) or not 1 <= len(batch_id) <= MAX_BATCH_ID_LENGTH
+    ):
+        raise InvalidInput(
+            f"batch_id must be a string of 1 to {MAX_BATCH_ID_LENGTH} characters, was {batch_id!r}",
+            loc=(*loc, "batch_id"), type_="string_type")
+    arrays = {}
+    for field in ARRAY_FIELDS:
+        if field not in obj:
+            raise InvalidInput(f"{field} is required", loc=(*loc, field), type_="missing")
+        arrays[field] = _float_array(obj[field], (*loc, field), limits)
+    n = arrays["t"].shape[0]
+    for field in ("command_ma", "position_deg"):
+        if arrays[field].shape[0] != n:
+            raise InvalidInput(
+                f"{field} has {arrays[field].shape[0]} samples but t has {n}; the arrays must "
+                "have equal lengths", loc=(*loc, field), type_="length_mismatch")
+    t = arrays["t"]
+    not_increasing = np.diff(t) <= 0
+    if not_increasing.any():
+        index = int(np.argmax(not_increasing)) + 1
+        raise InvalidInput(
+            f"t must be strictly increasing: t[{index}] = {t[index]!r} is not after "
+            f"t[{index - 1}] = {t[index - 1]!r}", loc=(*loc, "t", index), type_="not_increasing")
+    _check_band(arrays["command_ma"], limits.command_ma_min, limits.command_ma_max,
+                (*loc, "command_ma"), "mA", "NAMUR NE 43: a 4-20 mA loop signal fault")
+    _check_band(arrays["position_deg"], limits.position_deg_min, limits.position_deg_max,
+                (*loc, "position_deg"), "deg", "not a plausible quarter-turn position reading")
+    return TelemetryBatch(valve_id=valve_id, batch_id=batch_id, t_s=t,
+                          command_ma=arrays["command_ma"], position_deg=arrays["position_deg"],
+                          loc=tuple(loc))
+
+
+def parse_valve_batch(body: bytes, valve_id: str, limits: TelemetryLimits) -> TelemetryBatch:
+    """Body of ``POST /valves/{valve_id}/telemetry``."""
+    return _batch(_loads(body), ("body",), limits, valve_id=valve_id)
+
+
+def parse_fleet_batches(body: bytes, limits: TelemetryLimits) -> list[TelemetryBatch]:
+    """Body of ``POST /telemetry``: ``{"batches": [...]}``; every batch is validated."""
+    obj = _loads(body)
+    if not isinstance(obj, dict) or "batches" not in obj:
+        raise InvalidInput('the body must be a JSON object {"batches": [...]}', loc=("body",),
+                           type_="missing")
+    unknown = sorted(set(obj) - {"batches"})
+    if unknown:
+        raise InvalidInput(f"unknown field {unknown[0]!r}", loc=("body", unknown[0]),
+                           type_="extra_forbidden")
+    batches = obj["batches"]
+    if not isinstance(batches, list) or not batches:
+        raise InvalidInput("batches must be a non-empty array of telemetry batches",
+                           loc=("body", "batches"), type_="list_type")
+    if len(batches) > limits.max_batches:
+        raise PayloadTooLarge(
+            f"batches has {len(batches)} entries; a request holds at most {limits.max_batches}",
+            loc=("body", "batches"))
+    return [_batch(item, ("body", "batches", i), limits, valve_id=None)
+            for i, item in enumerate(batches)]
+
+
+# -- documentation-only models (the endpoints parse the raw body with the functions above) --------
+
+
+class TelemetryIn(BaseModel):
+    """A columnar batch for one valve."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    t: list[float] = Field(description="sample times, s (e.g. Unix time); strictly increasing and "
+                                       "after the valve's last accepted sample; 1..100000 samples")
+    command_ma: list[float] = Field(description="positioner command, mA, within 3.6..21 (NAMUR NE 43)")
+    position_deg: list[float] = Field(description="measured position, deg, within -20..110")
+    batch_id: str | None = Field(None, max_length=MAX_BATCH_ID_LENGTH,
+                                 description="idempotency key: a repeated batch_id is counted once")
+
+
+class FleetBatchIn(TelemetryIn):
+    valve_id: str = Field(pattern=ID_PATTERN)
+
+
+class FleetTelemetryIn(BaseModel):
+    batches: list[FleetBatchIn]
+
+
+class TelemetryOut(BaseModel):
+    accepted: int = Field(description="samples accepted (0 when the batch_id was seen before)")
+    duplicate: bool
+    prognosis: "Prognosis | None"
+
+
+class FleetTelemetryOut(BaseModel):
+    accepted: int = Field(description="samples accepted over all batches")
+    duplicates: int
+    results: list["FleetResult"]
+
+
+class FleetResult(BaseModel):
+    valve_id: str
+    batch_id: str | None
+    accepted: int
+    duplicate: bool
+    prognosis: "Prognosis | None"
+
+
+from app.schemas.prognosis import Prognosis  # noqa: E402  (forward references above)
+
+TelemetryOut.model_rebuild()
+FleetResult.model_rebuild()
+FleetTelemetryOut.model_rebuild()

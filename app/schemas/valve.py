@@ -1,0 +1,71 @@
+"""Valve registration and fleet listing bodies."""
+
+from __future__ import annotations
+
+from datetime import datetime
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from app.schemas.telemetry import ID_PATTERN
+
+
+class ValveIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    model_id: str = Field(pattern=ID_PATTERN)
+    label: str | None = Field(None, max_length=200)
+    site: str | None = Field(None, max_length=100)
+
+
+class RulSummary(BaseModel):
+    mean: float | None
+    p05: float | None
+    p10: float | None = Field(description="interpolated from p05 and p50 (normal quantiles)")
+    p50: float | None
+    p95: float | None
+
+
+class PrognosisSummary(BaseModel):
+    model_version: int | None
+    status: str | None
+    converged: bool | None
+    rul_s: RulSummary
+
+
+class ValveOut(BaseModel):
+    valve_id: str
+    model_id: str
+    label: str | None
+    site: str | None
+    samples: int
+    batches: int
+    usage_time_s: float
+    last_t: float | None
+    prognosis: PrognosisSummary | None = Field(description="null until the first batch")
+    created_at: datetime
+    updated_at: datetime
+
+
+class ValvePage(BaseModel):
+    items: list[ValveOut]
+    total: int
+    limit: int
+    offset: int
+
+
+class DueValve(BaseModel):
+    valve_id: str
+    model_id: str
+    label: str | None
+    site: str | None
+    usage_time_s: float
+    last_t: float | None
+    rul_at_confidence_s: float | None = Field(
+        description="the (1 - confidence) quantile of the RUL, s of usage time")
+    prognosis: PrognosisSummary
+
+
+class DuePage(BaseModel):
+    horizon_s: float
+    confidence: float
+    items: list[DueValve]

@@ -1,0 +1,1 @@
+"""Use cases: load state from repositories -> arrays -> prognostics -> persist, one transaction each."""

@@ -1,0 +1,136 @@
+"""Telemetry ingestion: lock the valve rows -> ``prognostics.ingest`` -> ``predict`` -> store the
+packed batch, the new estimate and a prognosis snapshot, all in one transaction.
+
+Batches arrive validated (app/schemas/telemetry.py). Checks that need the database happen here,
+before anything is written: the valve exists, the batch is not a repeat (same batch_id: reported
+as a duplicate, counted once), and it starts after the valve's last accepted sample (else
+StaleBatch, 409). Any failure rolls the whole request back, so a fleet request is atomic.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from prognostics import PrognosticsError, ValveEstimate, ingest, initial_estimate, predict
+
+from app.db import Database
+from app.errors import InvalidInput, NotFound, StaleBatch
+from app.models import Valve
+from app.models.types import utcnow
+from app.repositories import telemetry as telemetry_repo
+from app.repositories import valve_models as models_repo
+from app.repositories import valves as valves_repo
+from app.schemas.telemetry import TelemetryBatch
+from app.services import model_objects
+from app.services.prognosis_summary import json_safe, summary_columns
+
+
+@dataclass
+class _ValveState:
+    valve: Valve
+    estimate: ValveEstimate | None
+    last_t: float | None
+    prognosis: dict[str, Any] | None
+    changed: bool = False
+
+
+def pack(array: np.ndarray) -> bytes:
+    """float64 little-endian bytes, the storage form of a sample column."""
+    return np.ascontiguousarray(array, dtype="<f8").tobytes()
+
+
+def unpack(blob: bytes) -> np.ndarray:
+    return np.frombuffer(blob, dtype="<f8")
+
+
+def ingest_batches(db: Database, batches: list[TelemetryBatch], *,
+                   valve_loc: tuple[str | int, ...] | None = None) -> list[dict[str, Any]]:
+    """Apply ``batches`` (in request order) -> one result per batch:
+    ``{"valve_id", "batch_id", "accepted", "duplicate", "prognosis"}``.
+
+    ``valve_loc`` names where the valve id came from for a 404 (the path, for the single-valve
+    endpoint); by default it is the batch's own ``valve_id`` field.
+    """
+    with db.write() as session:
+        valves = valves_repo.lock(session, (b.valve_id for b in batches))
+        for b in batches:
+            if b.valve_id not in valves:
+                raise NotFound(f"valve {b.valve_id!r} is not registered; PUT /valves/{b.valve_id} first",
+                               loc=valve_loc or (*b.loc, "valve_id"))
+        models = models_repo.get_many(session, (v.model_id for v in valves.values()))
+        serving = models_repo.serving_surrogates(session, models)
+        seen = telemetry_repo.existing_batch_ids(
+            session, ((b.valve_id, b.batch_id) for b in batches if b.batch_id is not None))
+        states = {
+            vid: _ValveState(valve=v, last_t=v.last_t, prognosis=v.prognosis,
+                             estimate=ValveEstimate.from_dict(v.estimate) if v.estimate else None)
+            for vid, v in valves.items()
+        }
+        now = utcnow()
+        results: list[dict[str, Any]] = []
+        batch_rows: list[dict[str, Any]] = []
+        snapshot_rows: list[dict[str, Any]] = []
+        for b in batches:
+            state = states[b.valve_id]
+            key = (b.valve_id, b.batch_id)
+            if b.batch_id is not None and key in seen:
+                results.append({"valve_id": b.valve_id, "batch_id": b.batch_id, "accepted": 0,
+                                "duplicate": True, "prognosis": state.prognosis})
+                continue
+            if state.last_t is not None and not b.t_s[0] > state.last_t:
+                raise StaleBatch(
+                    f"t[0] = {float(b.t_s[0])!r} is not after the last accepted sample of valve "
+                    f"{b.valve_id!r}, t = {state.last_t!r}; batches must arrive in time order",
+                    loc=(*b.loc, "t", 0))
+            model = models[state.valve.model_id]
+            params, tuning = model_objects.physics(model.model_id, model.version, model.params, model.tuning)
+            estimate = state.estimate or initial_estimate(params, tuning)
+            try:
+                result = ingest(params, tuning, estimate, b.t_s, b.command_ma, b.position_deg)
+            except PrognosticsError as exc:
+                raise InvalidInput(f"telemetry rejected by the filter: {exc}", loc=b.loc) from exc
+            fit_row = serving.get(model.model_id)
+            fit = model_objects.surrogate(fit_row.id, fit_row.fit) if fit_row is not None else None
+            prognosis = json_safe({
+                "valve_id": b.valve_id, "model_version": model.version,
+                "surrogate_version": fit_row.model_version if fit_row is not None else None,
+                **predict(params, tuning, fit, result.estimate).as_dict(),
+            })
+            state.estimate, state.last_t, state.prognosis = result.estimate, float(b.t_s[-1]), prognosis
+            state.changed = True
+            if b.batch_id is not None:
+                seen.add(key)
+            batch_rows.append({
+                "valve_id": b.valve_id, "batch_id": b.batch_id, "t0": float(b.t_s[0]),
+                "t1": float(b.t_s[-1]), "n": b.n, "t_s": pack(b.t_s), "command_ma": pack(b.command_ma),
+                "position_deg": pack(b.position_deg), "model_version": model.version, "received_at": now,
+            })
+            snapshot_rows.append({
+                "valve_id": b.valve_id, "last_t": float(b.t_s[-1]),
+                "usage_time_s": float(result.estimate.usage_time_s),
+                "samples": int(result.estimate.samples), "model_version": model.version,
+                "rul_p50_s": (prognosis.get("rul_s") or {}).get("p50"), "prognosis": prognosis,
+                "created_at": now,
+            })
+            state.valve.batches += 1
+            results.append({"valve_id": b.valve_id, "batch_id": b.batch_id, "accepted": b.n,
+                            "duplicate": False, "prognosis": prognosis})
+
+        telemetry_repo.insert_batches(session, batch_rows)
+        telemetry_repo.insert_snapshots(session, snapshot_rows)
+        for state in states.values():
+            if not state.changed:
+                continue
+            v = state.valve
+            v.estimate = json_safe(state.estimate.to_dict())
+            v.samples = int(state.estimate.samples)
+            v.usage_time_s = float(state.estimate.usage_time_s)
+            v.last_t = state.last_t
+            v.prognosis = state.prognosis
+            v.model_version = state.prognosis["model_version"]
+            for column, value in summary_columns(state.prognosis).items():
+                setattr(v, column, value)
+            v.updated_at = now
+        return results

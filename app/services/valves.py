@@ -1,0 +1,91 @@
+"""Registering valves and reading the fleet: listings, the latest prognosis, history, due list."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from sqlalchemy.exc import IntegrityError
+
+from app.db import Database
+from app.errors import Conflict, InvalidInput, NotFound
+from app.models import Valve
+from app.models.types import utcnow
+from app.repositories import telemetry as telemetry_repo
+from app.repositories import valve_models as models_repo
+from app.repositories import valves as valves_repo
+from app.services.prognosis_summary import quantile_expression, summary_from_row
+
+SORTS = tuple(sorted({*valves_repo.SORT_COLUMNS, *(f"-{k}" for k in valves_repo.SORT_COLUMNS)}))
+
+
+def _view(valve: Valve) -> dict[str, Any]:
+    return {"valve_id": valve.valve_id, "model_id": valve.model_id, "label": valve.label,
+            "site": valve.site, "samples": valve.samples, "batches": valve.batches,
+            "usage_time_s": valve.usage_time_s, "last_t": valve.last_t,
+            "prognosis": summary_from_row(valve), "created_at": valve.created_at,
+            "updated_at": valve.updated_at}
+
+
+def put_valve(db: Database, *, valve_id: str, model_id: str, label: str | None,
+              site: str | None) -> tuple[dict[str, Any], bool]:
+    """Register or update a valve -> (view, created). Its filter estimate is kept on update."""
+    try:
+        with db.write() as session:
+            if models_repo.get(session, model_id) is None:
+                raise InvalidInput(f"model_id {model_id!r} is not a known model; PUT /models/{model_id} first",
+                                   loc=("body", "model_id"), type_="unknown_model")
+            locked = valves_repo.lock(session, [valve_id])
+            valve = locked.get(valve_id)
+            if valve is None:
+                valve = valves_repo.add(session, valve_id=valve_id, model_id=model_id, label=label, site=site)
+                return _view(valve), True
+            valve.model_id, valve.label, valve.site = model_id, label, site
+            valve.updated_at = utcnow()
+            session.flush()
+            return _view(valve), False
+    except IntegrityError as exc:
+        raise Conflict(f"valve {valve_id!r} was registered concurrently; retry the request") from exc
+
+
+def list_valves(db: Database, *, site: str | None, sort: str, limit: int, offset: int) -> dict[str, Any]:
+    if sort not in SORTS:
+        raise InvalidInput(f"sort must be one of {', '.join(SORTS)}, was {sort!r}", loc=("query", "sort"))
+    with db.read() as session:
+        rows, total = valves_repo.list_page(session, site=site, sort=sort, limit=limit, offset=offset)
+        return {"items": [_view(v) for v in rows], "total": total, "limit": limit, "offset": offset}
+
+
+def get_prognosis(db: Database, *, valve_id: str) -> dict[str, Any]:
+    with db.read() as session:
+        valve = valves_repo.get(session, valve_id)
+        if valve is None:
+            raise NotFound(f"valve {valve_id!r} is not registered", loc=("path", "valve_id"))
+        if valve.prognosis is None:
+            raise NotFound(f"valve {valve_id!r} has no prognosis yet: no telemetry accepted",
+                           loc=("path", "valve_id"), type_="no_prognosis")
+        return valve.prognosis
+
+
+def history(db: Database, *, valve_id: str, since: float | None, limit: int) -> dict[str, Any]:
+    with db.read() as session:
+        if valves_repo.get(session, valve_id) is None:
+            raise NotFound(f"valve {valve_id!r} is not registered", loc=("path", "valve_id"))
+        rows = telemetry_repo.snapshots(session, valve_id, since=since, limit=limit)
+        items = [{"last_t": r.last_t, "usage_time_s": r.usage_time_s, "samples": r.samples,
+                  "model_version": r.model_version, "prognosis": r.prognosis} for r in rows]
+        return {"valve_id": valve_id, "items": items,
+                "next_since": items[-1]["last_t"] if len(items) == limit else None}
+
+
+def maintenance_due(db: Database, *, horizon_s: float, confidence: float, site: str | None,
+                    limit: int) -> dict[str, Any]:
+    """Valves whose RUL quantile (1 - confidence) is within ``horizon_s``, most urgent first."""
+    quantile = round(1.0 - confidence, 12)
+    columns = {"p05": Valve.rul_p05_s, "p50": Valve.rul_p50_s, "p95": Valve.rul_p95_s}
+    expression = Valve.rul_p10_s if quantile == 0.1 else quantile_expression(quantile, columns)
+    with db.read() as session:
+        rows = valves_repo.due(session, horizon_s=horizon_s, quantile=expression, site=site, limit=limit)
+        items = [{"valve_id": v.valve_id, "model_id": v.model_id, "label": v.label, "site": v.site,
+                  "usage_time_s": v.usage_time_s, "last_t": v.last_t, "rul_at_confidence_s": q,
+                  "prognosis": summary_from_row(v)} for v, q in rows]
+    return {"horizon_s": horizon_s, "confidence": confidence, "items": items}
