@@ -189,23 +189,36 @@ class Prognosis:
         }
 
 
-def prediction_covariance(fs: FilterState, trend: WearTrend, slope: float, min_rel_std: float) -> np.ndarray:
+def _set_variance(cov: np.ndarray, i: int, var: float) -> None:
+    """Rescale row and column i of a covariance so that cov[i, i] = var, keeping correlations."""
+    if cov[i, i] > 0:
+        scale = math.sqrt(var / cov[i, i])
+        cov[i, :] *= scale
+        cov[:, i] *= scale
+    else:
+        cov[i, i] = var
+
+
+def prediction_covariance(fs: FilterState, trend: WearTrend, slope: float, tuning: FilterTuning) -> np.ndarray:
     """Covariance of (b, w_b) for prediction, (2, 2).
 
     Variance control holds w_b's spread at a set relative level to keep the filter tracking;
     that level is a tuning choice, not a measured uncertainty. Once the trend has enough
     history, w_b's variance is narrowed to how much the estimate actually wanders about the
-    trend line (floored at ``min_rel_std`` of the mean), keeping the filter's correlation.
+    trend line (floored at ``min_wear_rel_std`` of the mean), keeping the filter's correlation.
+    The friction's variance is floored at ``min_friction_rel_std``: the lumped model cannot
+    match a valve whose resistance has changed exactly, and near EOL a small bias in b is a
+    large share of the remaining life.
     """
     cov = fs.cov[2:4, 2:4].copy()
+    var_b = (tuning.min_friction_rel_std * fs.mean[2]) ** 2
+    if cov[0, 0] < var_b:
+        _set_variance(cov, 0, var_b)
     resid = trend.residual_wear_var(slope)
-    if resid is None or cov[1, 1] <= 0:
-        return cov
-    var_w = max(resid, (min_rel_std * fs.mean[3]) ** 2)
-    if var_w < cov[1, 1]:
-        scale = math.sqrt(var_w / cov[1, 1])
-        cov[1, :] *= scale
-        cov[:, 1] *= scale
+    if resid is not None:
+        var_w = max(resid, (tuning.min_wear_rel_std * fs.mean[3]) ** 2)
+        if var_w < cov[1, 1]:
+            _set_variance(cov, 1, var_w)
     return cov
 
 
@@ -219,7 +232,7 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
     fs = estimate.filter
     fraction = moving_fraction(estimate.usage, tuning.moving_block_s)
     slope = estimate.trend.slope(params, tuning.trend_min_span) if use_trend else 0.0
-    cov_bw = prediction_covariance(fs, estimate.trend, slope, tuning.min_wear_rel_std)
+    cov_bw = prediction_covariance(fs, estimate.trend, slope, tuning)
     dist: RulDistribution = rul_distribution(
         params, surrogate, fs.mean[2:4], cov_bw, fraction, estimate.usage_time_s,
         trend_slope=slope, rul_cap_s=tuning.rul_cap_s, draws=draws)

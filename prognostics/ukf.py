@@ -51,7 +51,8 @@ class FilterTuning:
     moving_block_s: float = 600.0  # block length for the moving-fraction spread, s
     trend_interval_s: float = 10.0  # usage time between wear-trend samples, s
     trend_min_span: float = 0.1  # friction span (share of new-to-EOL) before the trend is used
-    min_wear_rel_std: float = 0.02  # floor of w_b's relative std used for prediction
+    min_wear_rel_std: float = 0.04  # floor of w_b's relative std used for prediction
+    min_friction_rel_std: float = 0.005  # floor of b's relative std used for prediction
     rul_cap_s: float = 1.0e9  # RUL reported for draws that never reach EOL (w_b <= 0), s
 
     def __post_init__(self) -> None:
@@ -63,7 +64,7 @@ class FilterTuning:
                     "initial_speed_std", "process_noise_position", "process_noise_speed",
                     "target_spread_initial", "target_spread_final", "spread_gain",
                     "initial_wear_noise", "gap_s", "max_substep_s", "sigma_alpha",
-                    "moving_block_s", "trend_interval_s", "min_wear_rel_std", "rul_cap_s")
+                    "moving_block_s", "trend_interval_s", "min_wear_rel_std", "min_friction_rel_std", "rul_cap_s")
         for name in positive:
             if getattr(self, name) <= 0:
                 raise ValveModelError(f"tuning {name} must be positive, was {getattr(self, name)!r}")
@@ -208,11 +209,13 @@ def sigma_points(x, p, lam, out, work):
 
 
 @njit(cache=True)
-def ukf_predict_update(x, p, q, theta_d, z_deg, r_var, dt, n_sub, model, lam, wm, wc, sig, sig_f, work):
+def ukf_predict_update(fx, x, p, q, theta_d, z_deg, r_var, dt, n_sub, model, lam, wm, wc, sig, sig_f, work):
     """One filter step in place: propagate sigma points over dt, then update with z_deg.
 
-    x (4,), p (4, 4), q (4, 4) process noise for this step; returns False when p had to be
-    repaired before drawing sigma points.
+    ``fx(state, theta_d, dt, n_sub, model, out)`` is the compiled state transition (the
+    lumped valve model in service; a linear model in the tests). The measurement is the
+    position in degrees (eq. 15). x (n,), p (n, n), q (n, n) process noise for this step;
+    returns False when p had to be repaired before drawing sigma points.
     """
     n = x.shape[0]
     m = 2 * n + 1
@@ -222,7 +225,7 @@ def ukf_predict_update(x, p, q, theta_d, z_deg, r_var, dt, n_sub, model, lam, wm
         sigma_points(x, p, lam, sig, work)
     out = np.empty(n)
     for i in range(m):
-        lumped_transition(sig[i], theta_d, dt, n_sub, model, out)
+        fx(sig[i], theta_d, dt, n_sub, model, out)
         for j in range(n):
             sig_f[i, j] = out[j]
     # unscented transform of the propagated points (prior)
@@ -310,7 +313,7 @@ def run_filter(x, p, log_rho, converged, t_prev, u_prev, t, theta_d, z_deg, mode
             q[1, 1] = tun[T_Q_OMEGA] * dt
             q[2, 2] = tun[T_Q_FRICTION] * x[2] * x[2] * dt
             q[3, 3] = (rho * x[3]) ** 2 * dt
-            if not ukf_predict_update(x, p, q, prev_u, z_deg[k], r_var, dt, n_sub, model, lam, wm, wc,
+            if not ukf_predict_update(lumped_transition, x, p, q, prev_u, z_deg[k], r_var, dt, n_sub, model, lam, wm, wc,
                                       sig, sig_f, work):
                 repairs += 1
             # variance control of w_b's relative spread (Daigle & Goebel 2013)
