@@ -1,0 +1,187 @@
+"""``valve-health demo``: the service on a fresh SQLite file with its refit worker, and a simulated
+fleet (``prognostics.simulate``) streamed through the real HTTP API at accelerated time."""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import httpx
+import numpy as np
+
+API = "/api/v1"
+MODEL_ID = "demo-actuator"
+SITES = ("north", "south", "east", "west")
+MODES = ("friction", "resistance", "both")
+MOVING_FRACTIONS = (1.0, 0.75, 0.5, 0.3)
+LIFE_FACTORS = (1.0, 0.6, 1.5, 0.8, 1.2)  # life at full motion relative to ~10,000 s
+
+
+@dataclass
+class DemoValve:
+    valve_id: str
+    site: str
+    label: str
+    scenario: object
+    t_s: np.ndarray | None = None
+    command_ma: np.ndarray | None = None
+    position_deg: np.ndarray | None = None
+    eol_s: float | None = None
+    cursor: int = 0
+
+    @property
+    def done(self) -> bool:
+        return self.t_s is not None and self.cursor >= self.t_s.size
+
+
+def fleet(n: int, params, *, max_usage_s: float | None = None) -> list[DemoValve]:
+    """``n`` valves cycling through damage modes, usage fractions and wear rates."""
+    from prognostics.simulate import Scenario, paper_scenarios
+
+    base = paper_scenarios(params)
+    w_b = base["friction"].friction_wear_rate
+    w_r = base["resistance"].resistance_wear_rate
+    out = []
+    for i in range(n):
+        mode = MODES[i % len(MODES)]
+        fraction = MOVING_FRACTIONS[(i // len(MODES)) % len(MOVING_FRACTIONS)]
+        life = LIFE_FACTORS[i % len(LIFE_FACTORS)]
+        share_b = {"friction": 1.0, "resistance": 0.0, "both": 0.5}[mode]
+        scenario = Scenario(f"{mode}-{int(fraction * 100)}", share_b * w_b / life,
+                            (1.0 - share_b) * w_r / life, fraction, duration_s=max_usage_s)
+        out.append(DemoValve(valve_id=f"valve-{i + 1:02d}", site=SITES[(i // 4) % len(SITES)],
+                             label=f"{mode} wear, moving {fraction:.0%}, life x{life:g}", scenario=scenario))
+    return out
+
+
+def _start_server(app, port: int):
+    import uvicorn
+
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
+    thread = threading.Thread(target=server.run, name="demo-server", daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 60
+    while not server.started:
+        if not thread.is_alive() or time.monotonic() > deadline:
+            raise RuntimeError(f"the demo server did not start on 127.0.0.1:{port}")
+        time.sleep(0.05)
+    return server, thread
+
+
+def _check(response: httpx.Response) -> dict:
+    if response.status_code >= 400:
+        raise RuntimeError(f"{response.request.method} {response.request.url} -> "
+                           f"{response.status_code}: {response.text[:500]}")
+    return response.json()
+
+
+def _print_fleet(http: httpx.Client, valves: list[DemoValve], sim_s: float) -> None:
+    page = _check(http.get(f"{API}/valves", params={"sort": "rul", "limit": 1000}))
+    truth = {v.valve_id: v for v in valves}
+    print(f"\n-- simulated time {sim_s:,.0f} s --")
+    print(f"{'valve':<10} {'site':<6} {'status':<12} {'usage s':>9} {'RUL p50 s':>10} {'true RUL s':>10}  profile")
+    for item in page["items"]:
+        v = truth.get(item["valve_id"])
+        prog = item["prognosis"] or {}
+        rul = (prog.get("rul_s") or {}).get("p50")
+        true_rul = None if v is None or v.eol_s is None else max(v.eol_s - item["usage_time_s"], 0.0)
+        print(f"{item['valve_id']:<10} {item['site'] or '':<6} {prog.get('status') or '-':<12} "
+              f"{item['usage_time_s']:>9.0f} {'-' if rul is None else f'{rul:,.0f}':>10} "
+              f"{'-' if true_rul is None else f'{true_rul:,.0f}':>10}  {v.label if v else ''}")
+    sys.stdout.flush()
+
+
+def stream(http: httpx.Client, valves: list[DemoValve], *, speed: float, batch_s: float,
+           t0: float, report_every_s: float = 10.0, stop: threading.Event | None = None) -> int:
+    """Post every valve's next ``speed * batch_s`` simulated seconds each ``batch_s`` wall seconds."""
+    sim_s = 0.0
+    posted = 0
+    next_report = time.monotonic() + report_every_s
+    while not all(v.done for v in valves) and not (stop and stop.is_set()):
+        tick = time.monotonic()
+        sim_s += speed * batch_s
+        batches = []
+        for v in valves:
+            if v.done:
+                continue
+            end = int(np.searchsorted(v.t_s, sim_s, side="right"))
+            if end <= v.cursor:
+                continue
+            sl = slice(v.cursor, end)
+            batches.append({"valve_id": v.valve_id, "batch_id": f"{v.valve_id}-{v.cursor}",
+                            "t": (v.t_s[sl] + t0).tolist(), "command_ma": v.command_ma[sl].tolist(),
+                            "position_deg": v.position_deg[sl].tolist()})
+            v.cursor = end
+        if batches:
+            result = _check(http.post(f"{API}/telemetry", json={"batches": batches}))
+            posted += result["accepted"]
+        if time.monotonic() >= next_report:
+            _print_fleet(http, valves, sim_s)
+            next_report = time.monotonic() + report_every_s
+        time.sleep(max(0.0, batch_s - (time.monotonic() - tick)))
+    _print_fleet(http, valves, sim_s)
+    return posted
+
+
+def run_demo(*, valves: int = 12, speed: float = 200.0, port: int = 8000,
+             database: str = "valve_health_demo.db", batch_s: float = 1.0, exit_when_done: bool = False,
+             max_usage_s: float | None = None, seed: int = 2015) -> int:
+    from prognostics import ValveParams
+    from prognostics.simulate import simulate
+
+    from app.main import create_app
+    from app.schema import upgrade
+    from app.settings import Settings
+
+    if valves < 1 or speed <= 0 or batch_s <= 0:
+        print(f"valve-health demo: --valves must be >= 1 (was {valves}), --speed and --batch-s "
+              f"positive (were {speed}, {batch_s})", file=sys.stderr)
+        return 2
+    path = Path(database).resolve()
+    for suffix in ("", "-wal", "-shm"):
+        Path(f"{path}{suffix}").unlink(missing_ok=True)
+    settings = Settings(database_url=f"sqlite:///{path}", host="127.0.0.1", port=port, api_keys="")
+    upgrade(settings.database_url)
+    server, thread = _start_server(create_app(settings, start_worker=True), port)
+    base = f"http://127.0.0.1:{port}"
+    print(f"valve-health demo: serving on {base} (database {path})")
+    print(f"  open {base}/docs for the interactive API; the fleet: {base}{API}/valves?sort=rul")
+    sys.stdout.flush()
+    params = ValveParams()
+    try:
+        with httpx.Client(base_url=base, timeout=120) as http:
+            _check(http.put(f"{API}/models/{MODEL_ID}", json=params.as_dict()))
+            members = fleet(valves, params, max_usage_s=max_usage_s)
+            rng = np.random.default_rng(seed)
+            for v in members:
+                _check(http.put(f"{API}/valves/{v.valve_id}",
+                                json={"model_id": MODEL_ID, "site": v.site, "label": v.label}))
+                sim = simulate(v.scenario, params, rng=rng)
+                v.t_s, v.command_ma, v.position_deg = (sim.telemetry.t_s, sim.telemetry.command_ma,
+                                                      sim.telemetry.position_deg)
+                v.eol_s = sim.truth.eol_s
+                print(f"  simulated {v.valve_id}: {v.label}, {v.t_s.size:,} samples"
+                      + (f", true EOL at {v.eol_s:,.0f} s" if v.eol_s is not None else ""))
+                sys.stdout.flush()
+            deadline = time.monotonic() + 120
+            while _check(http.get(f"{API}/models/{MODEL_ID}"))["serving_surrogate_version"] is None:
+                if time.monotonic() > deadline:
+                    print("  surrogate not ready after 120 s; predictions simulate directly (slower)")
+                    break
+                time.sleep(0.2)
+            posted = stream(http, members, speed=speed, batch_s=batch_s, t0=float(int(time.time())))
+            print(f"valve-health demo: streamed {posted:,} samples; every stream has ended")
+            if not exit_when_done:
+                print(f"  still serving on {base}/docs - Ctrl-C to stop")
+                sys.stdout.flush()
+                while thread.is_alive():
+                    time.sleep(0.5)
+    except KeyboardInterrupt:
+        print("\nvalve-health demo: stopping")
+    finally:
+        server.should_exit = True
+        thread.join(30)
+    return 0
