@@ -108,7 +108,7 @@ def _check_band(array: np.ndarray, lo: float, hi: float, loc: Loc, unit: str, wh
         index = int(np.argmax(outside))
         field = loc[-1]
         raise InvalidInput(
-            f"{field}[{index}] = {array[index]!r} {unit} is outside {lo:g}..{hi:g} {unit} ({why})",
+            f"{field}[{index}] = {float(array[index])!r} {unit} is outside {lo:g}..{hi:g} {unit} ({why})",
             loc=(*loc, index), type_="out_of_range",
         )
 
@@ -157,8 +157,8 @@ def _batch(obj: Any, loc: Loc, limits: TelemetryLimits, *, valve_id: str | None)
     if not_increasing.any():
         index = int(np.argmax(not_increasing)) + 1
         raise InvalidInput(
-            f"t must be strictly increasing: t[{index}] = {t[index]!r} is not after "
-            f"t[{index - 1}] = {t[index - 1]!r}", loc=(*loc, "t", index), type_="not_increasing")
+            f"t must be strictly increasing: t[{index}] = {float(t[index])!r} is not after "
+            f"t[{index - 1}] = {float(t[index - 1])!r}", loc=(*loc, "t", index), type_="not_increasing")
     _check_band(arrays["command_ma"], limits.command_ma_min, limits.command_ma_max,
                 (*loc, "command_ma"), "mA", "NAMUR NE 43: a 4-20 mA loop signal fault")
     _check_band(arrays["position_deg"], limits.position_deg_min, limits.position_deg_max,
