@@ -120,21 +120,20 @@ def ingest(params: ValveParams, tuning: FilterTuning, estimate: ValveEstimate, t
     usage = update_usage(estimate.usage, dt, moving, tuning.moving_block_s)
 
     converged_usage_s = estimate.converged_usage_s
-    first_tracked = 0
     if converged and converged_usage_s is None:
         spread = np.sqrt(np.maximum(pww, 0.0)) / np.maximum(np.abs(w), 1e-300)
         hit = np.flatnonzero(spread <= tuning.target_spread_initial)
-        first_tracked = int(hit[0]) if hit.size else n - 1
-        converged_usage_s = float(cum_usage[first_tracked])
+        converged_usage_s = float(cum_usage[hit[0] if hit.size else n - 1])
     trend = estimate.trend
     if converged:
-        # one trend point per trend_interval_s of usage since convergence
-        seg = slice(first_tracked, n)
-        acc = trend.pending_s + np.cumsum(dt[seg])
-        ticks = np.floor(acc / tuning.trend_interval_s)
-        pick = np.flatnonzero(np.diff(np.concatenate([[0.0], ticks])) > 0)
-        pending = float(acc[-1] - ticks[-1] * tuning.trend_interval_s) if acc.size else trend.pending_s
-        trend = trend.add(b[seg][pick], w[seg][pick], pending)
+        # one trend point per trend_interval_s of usage, once the filter has settled
+        seg = np.flatnonzero(cum_usage >= converged_usage_s + tuning.trend_warmup_s)
+        if seg.size:
+            acc = trend.pending_s + np.cumsum(dt[seg])
+            ticks = np.floor(acc / tuning.trend_interval_s)
+            pick = seg[np.flatnonzero(np.diff(np.concatenate([[0.0], ticks])) > 0)]
+            pending = float(acc[-1] - ticks[-1] * tuning.trend_interval_s)
+            trend = trend.add(b[pick], w[pick], pending)
 
     new = ValveEstimate(
         filter=FilterState(mean=x, cov=p, log_wear_noise=float(log_rho), converged=bool(converged),

@@ -50,6 +50,7 @@ class FilterTuning:
     sigma_kappa: float = 0.0
     moving_block_s: float = 600.0  # block length for the moving-fraction spread, s
     trend_interval_s: float = 10.0  # usage time between wear-trend samples, s
+    trend_warmup_s: float = 600.0  # usage time after convergence before the trend records, s
     trend_min_span: float = 0.1  # friction span (share of new-to-EOL) before the trend is used
     min_wear_rel_std: float = 0.04  # floor of w_b's relative std used for prediction
     min_friction_rel_std: float = 0.005  # floor of b's relative std used for prediction
@@ -64,7 +65,7 @@ class FilterTuning:
                     "initial_speed_std", "process_noise_position", "process_noise_speed",
                     "target_spread_initial", "target_spread_final", "spread_gain",
                     "initial_wear_noise", "gap_s", "max_substep_s", "sigma_alpha",
-                    "moving_block_s", "trend_interval_s", "min_wear_rel_std", "min_friction_rel_std", "rul_cap_s")
+                    "moving_block_s", "trend_interval_s", "trend_warmup_s", "min_wear_rel_std", "min_friction_rel_std", "rul_cap_s")
         for name in positive:
             if getattr(self, name) <= 0:
                 raise ValveModelError(f"tuning {name} must be positive, was {getattr(self, name)!r}")
@@ -209,26 +210,14 @@ def sigma_points(x, p, lam, out, work):
 
 
 @njit(cache=True)
-def ukf_predict_update(fx, x, p, q, theta_d, z_deg, r_var, dt, n_sub, model, lam, wm, wc, sig, sig_f, work):
-    """One filter step in place: propagate sigma points over dt, then update with z_deg.
+def unscented_update(x, p, q, sig_f, z_deg, r_var, wm, wc):
+    """Prior from propagated sigma points ``sig_f`` (2n+1, n), then the update with the
+    position measurement z_deg (eq. 15: y = theta in degrees), in place on x (n,), p (n, n).
 
-    ``fx(state, theta_d, dt, n_sub, model, out)`` is the compiled state transition (the
-    lumped valve model in service; a linear model in the tests). The measurement is the
-    position in degrees (eq. 15). x (n,), p (n, n), q (n, n) process noise for this step;
-    returns False when p had to be repaired before drawing sigma points.
+    The update reuses the propagated points (filterpy 1.4.5's behaviour).
     """
     n = x.shape[0]
-    m = 2 * n + 1
-    ok = sigma_points(x, p, lam, sig, work)
-    if not ok:
-        repair_covariance(p)
-        sigma_points(x, p, lam, sig, work)
-    out = np.empty(n)
-    for i in range(m):
-        fx(sig[i], theta_d, dt, n_sub, model, out)
-        for j in range(n):
-            sig_f[i, j] = out[j]
-    # unscented transform of the propagated points (prior)
+    m = sig_f.shape[0]
     for j in range(n):
         s = 0.0
         for i in range(m):
@@ -240,7 +229,6 @@ def ukf_predict_update(fx, x, p, q, theta_d, z_deg, r_var, dt, n_sub, model, lam
             for i in range(m):
                 s += wc[i] * (sig_f[i, a] - x[a]) * (sig_f[i, b] - x[b])
             p[a, b] = s + q[a, b]
-    # measurement: y = theta in degrees (eq. 15), through the same sigma points
     zp = 0.0
     for i in range(m):
         zp += wm[i] * sig_f[i, 0] * 180.0 / math.pi
@@ -263,6 +251,25 @@ def ukf_predict_update(fx, x, p, q, theta_d, z_deg, r_var, dt, n_sub, model, lam
             v = 0.5 * (p[a, b] + p[b, a])
             p[a, b] = v
             p[b, a] = v
+
+
+@njit(cache=True)
+def ukf_step(x, p, q, theta_d, z_deg, r_var, dt, n_sub, model, lam, wm, wc, sig, sig_f, work):
+    """One step of the lumped-model filter in place: sigma points of (x, p), propagation over
+    dt with ``n_sub`` substeps at set-point theta_d, then the update with z_deg.
+
+    x (4,), p (4, 4), q (4, 4) process noise of this step; sig, sig_f (9, 4) and work (4, 4)
+    are scratch. Returns False when p had to be repaired before drawing sigma points.
+    """
+    ok = sigma_points(x, p, lam, sig, work)
+    if not ok:
+        repair_covariance(p)
+        sigma_points(x, p, lam, sig, work)
+    out = np.empty(x.shape[0])
+    for i in range(sig.shape[0]):
+        lumped_transition(sig[i], theta_d, dt, n_sub, model, out)
+        sig_f[i, :] = out
+    unscented_update(x, p, q, sig_f, z_deg, r_var, wm, wc)
     return ok
 
 
@@ -313,7 +320,7 @@ def run_filter(x, p, log_rho, converged, t_prev, u_prev, t, theta_d, z_deg, mode
             q[1, 1] = tun[T_Q_OMEGA] * dt
             q[2, 2] = tun[T_Q_FRICTION] * x[2] * x[2] * dt
             q[3, 3] = (rho * x[3]) ** 2 * dt
-            if not ukf_predict_update(lumped_transition, x, p, q, prev_u, z_deg[k], r_var, dt, n_sub, model, lam, wm, wc,
+            if not ukf_step(x, p, q, prev_u, z_deg[k], r_var, dt, n_sub, model, lam, wm, wc,
                                       sig, sig_f, work):
                 repairs += 1
             # variance control of w_b's relative spread (Daigle & Goebel 2013)
@@ -350,5 +357,5 @@ def measurement_variance_deg2(position_noise_deg: float) -> float:
 
 __all__ = [
     "DEG_PER_RAD", "FilterState", "FilterTuning", "N_STATE", "cholesky_lower", "initial_filter_state",
-    "merwe_weights", "repair_covariance", "run_filter", "sigma_points", "ukf_predict_update",
+    "merwe_weights", "repair_covariance", "run_filter", "sigma_points", "ukf_step", "unscented_update",
 ]
