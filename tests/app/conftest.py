@@ -57,8 +57,14 @@ def db(database_url):
 
 
 @pytest.fixture
-def registered(client):
-    """Model m1 (default physics) and valve v1 on it; returns the client."""
+def registered(client, db):
+    """Model m1 (default physics, surrogate fitted) and valve v1 on it; returns the client.
+
+    Without a ready surrogate every prediction simulates to EOL directly (~0.2 s each).
+    """
+    from app.worker import run_once
+
     assert client.put(f"{API}/models/m1", json=model_body()).status_code == 201
+    assert run_once(db) is not None
     assert client.put(f"{API}/valves/v1", json={"model_id": "m1", "site": "north"}).status_code == 201
     return client
