@@ -81,7 +81,7 @@ def add_evaluate_command(subparsers) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="valve-health", description=__doc__)
+    parser = argparse.ArgumentParser(prog="valve-health", description="Prognostics service for rotary valve actuators.")
     sub = parser.add_subparsers(dest="command", required=True)
 
     serve = sub.add_parser("serve", help="apply migrations and serve the API (with the refit worker)")
