@@ -77,7 +77,7 @@ def _as_samples(name: str, values, n: int | None) -> np.ndarray:
         raise TelemetryError(f"{name} has {a.size} samples, t_s has {n}")
     bad = np.flatnonzero(~np.isfinite(a))
     if bad.size:
-        raise TelemetryError(f"{name}[{bad[0]}] must be finite, was {a[bad[0]]!r}")
+        raise TelemetryError(f"{name}[{bad[0]}] must be finite, was {float(a[bad[0]])!r}")
     return a
 
 
@@ -96,9 +96,9 @@ def ingest(params: ValveParams, tuning: FilterTuning, estimate: ValveEstimate, t
     steps = np.diff(t)
     if steps.size and not np.all(steps > 0):
         i = int(np.flatnonzero(~(steps > 0))[0]) + 1
-        raise TelemetryError(f"t_s must be strictly increasing, t_s[{i}]={t[i]!r} follows {t[i - 1]!r}")
+        raise TelemetryError(f"t_s must be strictly increasing, t_s[{i}]={float(t[i])!r} follows {float(t[i - 1])!r}")
     if estimate.last_t is not None and not t[0] > estimate.last_t:
-        raise TelemetryError(f"t_s[0]={t[0]!r} is not after the last accepted sample {estimate.last_t!r}")
+        raise TelemetryError(f"t_s[0]={float(t[0])!r} is not after the last accepted sample {estimate.last_t!r}")
 
     theta_d = np.clip(command_to_setpoint_rad(u), 0.0, FULL_STROKE_RAD)
     fs = estimate.filter

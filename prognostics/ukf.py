@@ -189,8 +189,10 @@ def repair_covariance(p):
         vals[i] = max(vals[i], 1e-9)
     c2 = (vecs * vals) @ vecs.T
     for i in range(n):
-        for j in range(n):
-            p[i, j] = c2[i, j] * d[i] * d[j]
+        for j in range(i, n):
+            v = 0.5 * (c2[i, j] + c2[j, i]) * d[i] * d[j]
+            p[i, j] = v
+            p[j, i] = v
 
 
 @njit(cache=True)

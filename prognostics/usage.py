@@ -70,8 +70,11 @@ def update_usage(state: UsageState, dt_usage_s: np.ndarray, moving: np.ndarray, 
     cum_m = state.block_moving_s + np.cumsum(mv)
     blocks, mean, m2 = state.blocks, state.block_mean, state.block_m2
     start_u, start_m = 0.0, 0.0
-    while cum_u.size and cum_u[-1] - start_u >= block_s:
-        idx = int(np.searchsorted(cum_u - start_u, block_s))
+    # a microsecond of slack so that sums of sample periods land on block boundaries the
+    # same way however the samples were batched
+    edge = block_s - 1e-6
+    while cum_u.size and cum_u[-1] - start_u >= edge:
+        idx = int(np.searchsorted(cum_u - start_u, edge))
         bu = cum_u[idx] - start_u
         bm = cum_m[idx] - start_m
         frac = bm / bu

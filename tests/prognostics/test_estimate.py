@@ -1,0 +1,127 @@
+"""ingest/predict: pure values, batching invariance, gaps, validation, persistence."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from prognostics import (
+    FilterTuning,
+    TelemetryError,
+    ValveEstimate,
+    ValveParams,
+    fit_surrogate,
+    ingest,
+    initial_estimate,
+    predict,
+)
+from prognostics.simulate import Scenario, simulate
+
+P = ValveParams()
+T = FilterTuning()
+
+
+@pytest.fixture(scope="module")
+def sim():
+    return simulate(Scenario("s", 2e-3, 0.0, 0.7, duration_s=900.0), P, rng=np.random.default_rng(7))
+
+
+def run(est, tel, cuts):
+    edges = [0, *cuts, tel.t_s.size]
+    for a, b in zip(edges[:-1], edges[1:]):
+        if b > a:
+            est = ingest(P, T, est, tel.t_s[a:b], tel.command_ma[a:b], tel.position_deg[a:b]).estimate
+    return est
+
+
+def assert_same(a: ValveEstimate, b: ValveEstimate):
+    np.testing.assert_allclose(a.filter.mean, b.filter.mean, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(a.filter.cov, b.filter.cov, rtol=1e-10, atol=1e-18)
+    assert a.samples == b.samples and a.filter.converged == b.filter.converged
+    assert a.usage.usage_s == pytest.approx(b.usage.usage_s, rel=1e-12)
+    assert a.usage.moving_s == pytest.approx(b.usage.moving_s, rel=1e-12)
+    assert a.trend.n == b.trend.n
+
+
+@settings(max_examples=10, deadline=None)
+@given(cuts=st.lists(st.integers(1, 8999), max_size=8, unique=True))
+def test_batched_ingestion_equals_an_uninterrupted_run(sim, cuts):
+    whole = run(initial_estimate(P, T), sim.telemetry, [])
+    pieces = run(initial_estimate(P, T), sim.telemetry, sorted(cuts))
+    assert_same(pieces, whole)
+
+
+def test_persisting_between_batches_changes_nothing(sim):
+    tel = sim.telemetry
+    est = initial_estimate(P, T)
+    for a in range(0, tel.t_s.size, 1000):
+        est = ValveEstimate.from_dict(est.to_dict())
+        est = ingest(P, T, est, tel.t_s[a:a + 1000], tel.command_ma[a:a + 1000], tel.position_deg[a:a + 1000]).estimate
+    assert_same(est, run(initial_estimate(P, T), tel, []))
+
+
+def test_ingest_does_not_mutate_its_inputs(sim):
+    tel = sim.telemetry
+    est = initial_estimate(P, T)
+    before = est.to_dict()
+    t = tel.t_s[:500].copy()
+    ingest(P, T, est, t, tel.command_ma[:500], tel.position_deg[:500])
+    assert est.to_dict() == before
+    np.testing.assert_array_equal(t, tel.t_s[:500])
+
+
+def test_gap_is_not_usage_and_keeps_the_damage_estimate(sim):
+    """Drop a minute of telemetry (the logger was down while the valve kept working)."""
+    tel = sim.telemetry
+    est = run(initial_estimate(P, T), tel, [])
+    sl = slice(0, 6000)
+    before = ingest(P, T, initial_estimate(P, T), tel.t_s[sl], tel.command_ma[sl], tel.position_deg[sl]).estimate
+    after_sl = slice(6600, 6650)
+    res = ingest(P, T, before, tel.t_s[after_sl], tel.command_ma[after_sl], tel.position_deg[after_sl])
+    assert res.usage_dt_s[0] == 0.0
+    assert res.estimate.usage_time_s == pytest.approx(before.usage_time_s + 49 * 0.1, rel=1e-9)
+    assert res.estimate.reacquisitions == before.reacquisitions + 1
+    b_before, w_before = before.filter.mean[2], before.filter.mean[3]
+    assert abs(res.estimate.filter.mean[2] - b_before) / b_before < 5e-3
+    assert abs(res.estimate.filter.mean[3] - w_before) < 2 * np.sqrt(before.filter.cov[3, 3])
+    assert res.estimate.filter.mean[0] == pytest.approx(sim.truth.position_rad[6649], abs=0.01)
+    assert est.reacquisitions == 1  # only the very first sample of the uninterrupted run
+
+
+@pytest.mark.parametrize(("t", "u", "y", "message"), [
+    ([0.0, 0.1], [4.0], [0.0, 0.0], "command_ma has 1 samples, t_s has 2"),
+    ([0.0, 0.1], [4.0, 4.0], [0.0, float("nan")], "position_deg[1] must be finite"),
+    ([0.0, 0.0], [4.0, 4.0], [0.0, 0.0], "t_s must be strictly increasing, t_s[1]=0.0 follows 0.0"),
+    ([], [], [], "at least one sample"),
+])
+def test_bad_batches_raise_with_the_field_and_index(t, u, y, message):
+    with pytest.raises(TelemetryError) as exc:
+        ingest(P, T, initial_estimate(P, T), np.array(t), np.array(u), np.array(y))
+    assert message in str(exc.value)
+
+
+def test_batch_before_the_last_sample_is_refused(sim):
+    tel = sim.telemetry
+    est = ingest(P, T, initial_estimate(P, T), tel.t_s[:10], tel.command_ma[:10], tel.position_deg[:10]).estimate
+    with pytest.raises(TelemetryError, match="not after the last accepted sample"):
+        ingest(P, T, est, tel.t_s[5:15], tel.command_ma[5:15], tel.position_deg[5:15])
+
+
+def test_prognosis_fields_and_status(sim):
+    fit = fit_surrogate(P)
+    empty = predict(P, T, fit, initial_estimate(P, T))
+    assert empty.status == "no_data"
+    est = run(initial_estimate(P, T), sim.telemetry, [])
+    d = predict(P, T, fit, est).as_dict()
+    assert d["status"] == "tracking" and d["converged"]
+    for key in ("rul_s", "rul_full_motion_s", "eol_usage_s"):
+        assert d[key]["p05"] <= d[key]["p50"] <= d[key]["p95"]
+    assert d["rul_s"]["p50"] >= d["rul_full_motion_s"]["p50"]  # eq. 20 with f_m < 1
+    assert d["eol_usage_s"]["p50"] == pytest.approx(d["usage_time_s"] + d["rul_s"]["p50"], rel=1e-9)
+    assert 0.5 < d["moving_fraction"]["mean"] < 0.9
+    assert d["steady_speed"]["mean"] == pytest.approx(P.steady_speed(d["friction"]["mean"]), rel=1e-2)
+    # no surrogate: Algorithm 1 directly gives the same answer
+    direct = predict(P, T, None, est).as_dict()
+    assert direct["rul_s"]["p50"] == pytest.approx(d["rul_s"]["p50"], rel=1e-3)

@@ -1,0 +1,94 @@
+"""RUL distribution: eq. 26 / Algorithm 1 mapping, eq. 20 correction, edge decisions, trend."""
+
+import numpy as np
+import pytest
+
+from prognostics import ValveParams, fit_surrogate
+from prognostics.rul import (
+    WearTrend,
+    quasi_steady_life_integral,
+    rul_distribution,
+    trend_life_integral,
+)
+from prognostics.surrogate import simulate_to_eol
+from prognostics.usage import FractionEstimate
+
+P = ValveParams()
+FIT = fit_surrogate(P)
+CERTAIN_FULL = FractionEstimate(mean=1.0, p05=1.0, p95=1.0, a=1e9, b=1e-3)
+
+
+def fraction(f, conc=1e7):
+    return FractionEstimate(mean=f, p05=f, p95=f, a=f * conc, b=(1 - f) * conc)
+
+
+def test_trend_integral_reduces_to_the_constant_rate_life():
+    b = np.array([0.8, 1.0, 1.5])
+    w = np.array([1e-3, 2e-3, 5e-4])
+    np.testing.assert_allclose(trend_life_integral(P, b, w, 0.0), quasi_steady_life_integral(P, b) / w, rtol=1e-9)
+    assert np.all(trend_life_integral(P, b, w, 1e-3) < quasi_steady_life_integral(P, b) / w)
+    assert np.isinf(trend_life_integral(P, np.array([1.0]), np.array([1e-3]), -1e-2))[0]
+
+
+def test_narrow_distribution_maps_to_direct_simulation_divided_by_f_m():
+    mean = np.array([1.2, 1e-3])
+    cov = np.diag([1e-12, 1e-16])
+    d = rul_distribution(P, FIT, mean, cov, fraction(0.5), usage_time_s=100.0)
+    direct = simulate_to_eol(1.2, 1e-3, P.model_vector(), P.min_steady_speed, 1e12)
+    assert d.rul_full_motion_s.p50 == pytest.approx(direct, rel=2e-3)
+    assert d.rul_s.p50 == pytest.approx(direct / 0.5, rel=2e-3)  # eq. 20
+    assert d.eol_usage_s.p50 == pytest.approx(100.0 + d.rul_s.p50)  # eq. 21
+    assert d.in_domain_fraction == 1.0 and d.unbounded_fraction == 0.0
+
+
+def test_spread_in_w_gives_skewed_percentiles_that_match_monte_carlo():
+    mean = np.array([1.2, 1e-3])
+    cov = np.diag([1e-6, (0.1e-3) ** 2])
+    d = rul_distribution(P, FIT, mean, cov, fraction(1.0 - 1e-6), usage_time_s=0.0)
+    rng = np.random.default_rng(9)
+    w = rng.normal(1e-3, 0.1e-3, 200_000)
+    b = rng.normal(1.2, 1e-3, 200_000)
+    mc = quasi_steady_life_integral(P, b) / w
+    assert d.rul_full_motion_s.p05 == pytest.approx(np.percentile(mc, 5), rel=0.02)
+    assert d.rul_full_motion_s.p95 == pytest.approx(np.percentile(mc, 95), rel=0.02)
+    assert d.rul_full_motion_s.p95 - d.rul_full_motion_s.p50 > d.rul_full_motion_s.p50 - d.rul_full_motion_s.p05
+
+
+def test_non_positive_wear_draws_are_capped_and_counted():
+    d = rul_distribution(P, FIT, np.array([1.2, 1e-4]), np.diag([1e-8, (2e-4) ** 2]), fraction(0.9),
+                         usage_time_s=0.0, rul_cap_s=1e8)
+    assert 0.2 < d.unbounded_fraction < 0.45  # P(w <= 0) = P(z <= -0.5) ~ 0.31
+    assert d.rul_s.p95 == 1e8
+
+
+def test_past_threshold_is_zero_rul():
+    d = rul_distribution(P, FIT, np.array([P.eol_friction * 1.05, 1e-3]), np.diag([1e-10, 1e-12]),
+                         fraction(0.8), usage_time_s=5.0)
+    assert d.rul_s.p95 == 0.0 and d.eol_usage_s.mean == 5.0
+
+
+def test_outside_the_surrogate_domain_falls_back_to_algorithm1():
+    w = 0.5  # above the fitted domain's 0.1
+    d = rul_distribution(P, FIT, np.array([1.0, w]), np.diag([1e-12, 1e-12]), fraction(1 - 1e-6), 0.0)
+    assert d.in_domain_fraction == 0.0
+    direct = simulate_to_eol(1.0, w, P.model_vector(), P.min_steady_speed, 1e12)
+    assert d.rul_full_motion_s.p50 == pytest.approx(direct, rel=1e-3)
+
+
+def test_uncertain_f_m_widens_the_corrected_rul():
+    mean, cov = np.array([1.2, 1e-3]), np.diag([1e-10, 1e-14])
+    sure = rul_distribution(P, FIT, mean, cov, fraction(0.5), 0.0)
+    unsure = rul_distribution(P, FIT, mean, cov, fraction(0.5, conc=20.0), 0.0)
+    assert unsure.rul_s.p95 - unsure.rul_s.p05 > 5 * (sure.rul_s.p95 - sure.rul_s.p05)
+
+
+def test_trend_recovers_a_linear_wear_law():
+    b = np.linspace(1.0, 1.5, 200)
+    w = 1e-3 + 2e-3 * (b - 1.0)
+    trend = WearTrend().add(b, w, 0.0)
+    assert trend.slope(P, 0.1) == pytest.approx(2e-3, rel=1e-6)
+    flat = WearTrend().add(b, np.full_like(b, 1e-3) + 1e-5 * np.sin(b * 50), 0.0)
+    assert abs(flat.slope(P, 0.1)) < 1e-5
+    narrow = WearTrend().add(np.linspace(1.0, 1.01, 200), w[:200], 0.0)
+    assert narrow.slope(P, 0.1) == 0.0  # too little of the life seen
+    assert WearTrend.from_dict(trend.to_dict()) == trend
