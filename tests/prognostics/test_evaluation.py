@@ -1,0 +1,43 @@
+"""The paper's four scenarios, end to end, against the simulator's ground truth (slow)."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from prognostics import ValveParams
+from prognostics.evaluation import evaluate
+
+# A larger, faster actuator than the default: stroke 2.6 s, limit 4.5 s, noisier sensor.
+ALT = ValveParams(inertia=0.05, motor_constant=0.25, resistance=4.0, friction=2.5, supply_voltage=24.0,
+                  deadband=0.02, min_steady_speed=0.35, position_noise=0.3)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("params", "seed"), [(ValveParams(), 1), (ValveParams(), 11), (ALT, 1)],
+                         ids=["default-seed1", "default-seed11", "alt-params-seed1"])
+def test_four_scenarios_meet_the_accuracy_targets(params, seed):
+    summary = evaluate(params, seed=seed).summary()
+    assert summary["surrogate"]["max_rel_error"] <= 0.02
+    for name, m in summary["scenarios"].items():
+        assert m["samples"] > 100_000 or name not in ("combined50",)
+        assert m["in_alpha"] >= 0.8, (name, m)
+        assert 0.8 <= m["coverage90"] <= 0.98, (name, m)
+        assert m["rel_width90"] < 0.6, (name, m)
+        assert m["covariance_repairs"] == 0 and m["final_covariance_min_eigenvalue"] > 0
+        assert abs(m["estimated_moving_fraction"] - m["true_moving_fraction"]) < 0.03
+        assert m["convergence_s"] < 0.9 * m["eol_true_s"]
+
+
+@pytest.mark.slow
+def test_evaluate_cli_prints_the_documented_json(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "app.cli", "evaluate", "--json", "--scenario", "friction",
+                          "--plots", str(tmp_path)], capture_output=True, text=True, check=True, timeout=600)
+    doc = json.loads(out.stdout)
+    m = doc["scenarios"]["friction"]
+    for key in ("in_alpha", "coverage90", "rel_width90", "convergence_s", "eol_true_s"):
+        assert key in m
+    assert set(doc["surrogate"]) >= {"max_rel_error", "rms_rel_error"}
+    assert doc["realtime_factor"] > 0
+    assert (tmp_path / "friction.png").stat().st_size > 10_000
