@@ -10,6 +10,7 @@ from sqlalchemy.orm import Session
 
 from app.models import Valve
 from app.models.types import utcnow
+from app.rul_quantiles import interpolate
 
 SORT_COLUMNS = {
     "valve_id": Valve.valve_id,
@@ -57,13 +58,16 @@ def list_page(session: Session, *, site: str | None, sort: str, limit: int,
     return list(rows), int(total or 0)
 
 
-def due(session: Session, *, horizon_s: float, quantile: Any, site: str | None,
+def due(session: Session, *, horizon_s: float, quantile: float, site: str | None,
         limit: int) -> list[tuple[Valve, float]]:
-    """Valves whose RUL quantile expression ``quantile`` (a column expression) is <= horizon."""
-    where: list[ColumnElement[bool]] = [quantile <= horizon_s, Valve.rul_p05_s <= horizon_s]
+    """Valves whose RUL ``quantile`` (interpolated from the summary columns) is <= horizon."""
+    columns = {"p05": Valve.rul_p05_s, "p50": Valve.rul_p50_s, "p95": Valve.rul_p95_s}
+    expression: Any = Valve.rul_p10_s if quantile == 0.1 else interpolate(quantile, columns)
+    # every quantile >= 0.05 is >= p05: a cheap, index-friendly necessary condition
+    where: list[ColumnElement[bool]] = [expression <= horizon_s, Valve.rul_p05_s <= horizon_s]
     if site is not None:
         where.append(Valve.site == site)
     rows = session.execute(
-        select(Valve, quantile.label("q")).where(*where).order_by(quantile, Valve.valve_id).limit(limit)
+        select(Valve, expression.label("q")).where(*where).order_by(expression, Valve.valve_id).limit(limit)
     )
     return [(row[0], float(row[1])) for row in rows]

@@ -1,22 +1,12 @@
-"""From a library prognosis to what the service stores and returns: JSON-safe numbers, the
-summary columns used for sorting, and RUL quantiles between the reported ones.
-
-The library reports the RUL's p05, p50 and p95. Other quantiles (p10 for the default
-maintenance rule, or any ``confidence``) are interpolated in normal-score space between the
-two neighbouring reported quantiles, which is exact when the RUL is normally distributed.
-"""
+"""From a library prognosis to what the service stores and returns: JSON-safe numbers and the
+summary columns used for sorting and filtering the fleet (p10 via app/rul_quantiles.py)."""
 
 from __future__ import annotations
 
 import math
-from statistics import NormalDist
 from typing import Any
 
-from sqlalchemy import ColumnElement
-
-_Z = NormalDist().inv_cdf
-Z05 = _Z(0.05)
-Z95 = _Z(0.95)
+from app.rul_quantiles import rul_quantile
 
 
 def json_safe(value: Any) -> Any:
@@ -30,38 +20,6 @@ def json_safe(value: Any) -> Any:
     if hasattr(value, "item") and callable(value.item):  # numpy scalar
         return json_safe(value.item())
     return value
-
-
-def interpolation_weight(quantile: float) -> tuple[str, str, float]:
-    """For quantile q in [0.05, 0.95]: (lower key, upper key, weight) with
-    value = lower + weight * (upper - lower)."""
-    if not 0.05 <= quantile <= 0.95:
-        raise ValueError(f"quantile must be within 0.05..0.95, was {quantile!r}")
-    z = _Z(quantile) if 0.0 < quantile < 1.0 else 0.0
-    if quantile <= 0.5:
-        return "p05", "p50", (z - Z05) / (0.0 - Z05)
-    return "p50", "p95", z / Z95
-
-
-def rul_quantile(rul: dict[str, Any], quantile: float) -> float | None:
-    lo_key, hi_key, w = interpolation_weight(quantile)
-    lo, hi = rul.get(lo_key), rul.get(hi_key)
-    if lo is None or hi is None:
-        return None
-    if lo == hi:
-        return float(lo)
-    return float(lo + w * (hi - lo))
-
-
-def quantile_expression(quantile: float, columns: dict[str, Any]) -> ColumnElement[float]:
-    """The same interpolation as a SQL expression over the summary columns."""
-    lo_key, hi_key, w = interpolation_weight(quantile)
-    lo, hi = columns[lo_key], columns[hi_key]
-    if w == 0.0:
-        return lo
-    if w == 1.0:
-        return hi
-    return lo + (hi - lo) * w
 
 
 def summary_columns(prognosis: dict[str, Any]) -> dict[str, Any]:

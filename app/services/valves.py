@@ -13,7 +13,7 @@ from app.models.types import utcnow
 from app.repositories import telemetry as telemetry_repo
 from app.repositories import valve_models as models_repo
 from app.repositories import valves as valves_repo
-from app.services.prognosis_summary import quantile_expression, summary_from_row
+from app.services.prognosis_summary import summary_from_row
 
 SORTS = tuple(sorted({*valves_repo.SORT_COLUMNS, *(f"-{k}" for k in valves_repo.SORT_COLUMNS)}))
 
@@ -81,10 +81,8 @@ def maintenance_due(db: Database, *, horizon_s: float, confidence: float, site: 
                     limit: int) -> dict[str, Any]:
     """Valves whose RUL quantile (1 - confidence) is within ``horizon_s``, most urgent first."""
     quantile = round(1.0 - confidence, 12)
-    columns = {"p05": Valve.rul_p05_s, "p50": Valve.rul_p50_s, "p95": Valve.rul_p95_s}
-    expression = Valve.rul_p10_s if quantile == 0.1 else quantile_expression(quantile, columns)
     with db.read() as session:
-        rows = valves_repo.due(session, horizon_s=horizon_s, quantile=expression, site=site, limit=limit)
+        rows = valves_repo.due(session, horizon_s=horizon_s, quantile=quantile, site=site, limit=limit)
         items = [{"valve_id": v.valve_id, "model_id": v.model_id, "label": v.label, "site": v.site,
                   "usage_time_s": v.usage_time_s, "last_t": v.last_t, "rul_at_confidence_s": q,
                   "prognosis": summary_from_row(v)} for v, q in rows]

@@ -41,7 +41,7 @@ def test_concurrent_batches_are_serialized(registered, db, samples):
         samples_count, batches_count, estimate = valve.samples, valve.batches, valve.estimate
     # every accepted batch is stored once, in time order, and the counters saw every one of them
     assert sorted(b for b, _, _ in stored) == sorted(f"b{i}" for i in accepted)
-    assert all(a[2] < b[1] for a, b in zip(stored, stored[1:]))
+    assert all(a[2] < b[1] for a, b in zip(stored, stored[1:], strict=False))
     assert samples_count == 200 * len(accepted) and batches_count == len(accepted)
     # and the filter state is the sequential result of exactly those batches
     params, tuning = ValveParams(), FilterTuning()

@@ -37,7 +37,7 @@ def test_valve_streamed_to_eol_matches_library(registered, db):
 
     history = registered.get(f"{API}/valves/v1/history", params={"limit": 10_000}).json()["items"]
     assert len(history) == len(expected)
-    for snap, lib in zip(history, expected):
+    for snap, lib in zip(history, expected, strict=True):
         got = snap["prognosis"]
         assert got["samples"] == lib["samples"]
         for key in ("rul_s", "rul_full_motion_s", "eol_usage_s"):

@@ -62,7 +62,7 @@ def test_batches_match_the_library_and_replay_exactly(registered, db, samples):
         stored = [(r.batch_id, r.n, r.t0, r.t1, unpack(r.t_s), unpack(r.command_ma), unpack(r.position_deg))
                   for r in telemetry_repo.batches_for(session, "v1")]
     assert [s[0] for s in stored] == ["b0", "b1", "b2"]
-    for (_, n, t0, t1, t, u, y), b in zip(stored, batches):
+    for (_, n, t0, t1, t, u, y), b in zip(stored, batches, strict=True):
         assert (n, t0, t1) == (500, b.t[0], b.t[-1])
         np.testing.assert_array_equal(t, b.t)
         np.testing.assert_array_equal(u, b.command_ma)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from app.services.prognosis_summary import rul_quantile
+from app.rul_quantiles import rul_quantile
 from tests.app.conftest import API, model_body
 
 

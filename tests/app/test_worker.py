@@ -7,7 +7,6 @@ import threading
 import time
 from datetime import timedelta
 
-import pytest
 from prognostics import ValveModelError, fit_surrogate
 
 from app.models import RefitJob

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 from fastapi.concurrency import run_in_threadpool
-from sqlalchemy import text
 
 from app.api.deps import DbDep
+from app.repositories import health as health_repo
 
 router = APIRouter()
 
@@ -15,7 +15,7 @@ router = APIRouter()
 async def healthz(db: DbDep) -> dict[str, str]:
     def ping() -> None:
         with db.read() as session:
-            session.execute(text("SELECT 1"))
+            health_repo.ping(session)
 
     await run_in_threadpool(ping)
     return {"status": "ok", "database": db.dialect}
