@@ -17,10 +17,10 @@ test-fast: $(STAMP)
 	$(PY) -m pytest -m 'not slow'
 
 demo: $(STAMP)
-	$(VENV)/bin/valve-health evaluate --plots docs/plots
+	$(VENV)/bin/valve-health demo
 
 evaluate: $(STAMP)
-	$(VENV)/bin/valve-health evaluate --json
+	$(VENV)/bin/valve-health evaluate --json --plots docs/plots
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis
