@@ -44,7 +44,7 @@ class FilterTuning:
     spread_gain: float = 0.05  # variance-control gain, 1/s
     initial_wear_noise: float = 1e-3  # initial relative std of w_b's random walk, 1/sqrt(s)
     gap_s: float = 0.5  # a longer gap between samples is not usage time
-    max_substep_s: float = 0.01  # integration substep bound
+    max_substep_s: float = 0.1  # longest piece b is held constant over; the motor itself is solved exactly
     sigma_alpha: float = 1.0
     sigma_beta: float = 2.0
     sigma_kappa: float = 0.0
