@@ -20,7 +20,8 @@ def telemetry(seconds: float, seed: int = 1) -> Telemetry:
     return sim.telemetry
 
 
-def reference_steps_per_s(tel: Telemetry, params: ValveParams, tuning: FilterTuning, steps: int) -> float:
+def reference_steps_per_s(tel: Telemetry, params: ValveParams, tuning: FilterTuning, steps: int,
+                          repeats: int = 3) -> float:
     """filterpy 1.4.5's UKF loop: one Python call of the compiled transition per sigma point."""
     model = params.model_vector()
     dt = float(tel.t_s[1] - tel.t_s[0])
@@ -41,15 +42,20 @@ def reference_steps_per_s(tel: Telemetry, params: ValveParams, tuning: FilterTun
     ukf.x[0] = np.radians(tel.position_deg[0])
     ukf.R = np.array([[params.position_noise**2]])
     ukf.Q = np.diag([tuning.process_noise_position * dt, tuning.process_noise_speed * dt, 1e-14, 1e-14])
-    started = time.perf_counter()
-    for k in range(1, steps + 1):
-        holder[0] = theta_d[k - 1]
-        ukf.predict()
-        ukf.update(np.array([tel.position_deg[k]]))
-    return steps / (time.perf_counter() - started)
+    best = np.inf
+    k = 0
+    for _ in range(repeats):  # best of several runs: the figure least disturbed by other load
+        started = time.perf_counter()
+        for _ in range(steps):
+            k += 1
+            holder[0] = theta_d[k - 1]
+            ukf.predict()
+            ukf.update(np.array([tel.position_deg[k]]))
+        best = min(best, time.perf_counter() - started)
+    return steps / best
 
 
-def compiled_steps_per_s(tel: Telemetry, params: ValveParams, tuning: FilterTuning, repeats: int = 3) -> float:
+def compiled_steps_per_s(tel: Telemetry, params: ValveParams, tuning: FilterTuning, repeats: int = 5) -> float:
     est = initial_estimate(params, tuning)
     ingest(params, tuning, est, tel.t_s[:10], tel.command_ma[:10], tel.position_deg[:10])  # compile/load
     best = np.inf
@@ -66,7 +72,7 @@ def run(progress=None) -> dict:
     tel = telemetry(20_000.0)
     for label, substep in (("one exact piece per sample (default)", 0.1), ("10 substeps per sample", 0.01)):
         tuning = FilterTuning(max_substep_s=substep)
-        ref = reference_steps_per_s(tel, params, tuning, steps=3000)
+        ref = reference_steps_per_s(tel, params, tuning, steps=1500)
         ours = compiled_steps_per_s(tel, params, tuning)
         out[label] = {"reference_steps_per_s": ref, "steps_per_s": ours, "ratio": ours / ref}
         if progress:

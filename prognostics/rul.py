@@ -28,13 +28,14 @@ from functools import lru_cache
 
 import numpy as np
 
-from prognostics.surrogate import SurrogateFit, simulate_to_eol
+from prognostics.surrogate import SurrogateFit, simulate_to_eol_many
 from prognostics.usage import FractionEstimate
 from prognostics.valve import FULL_STROKE_RAD, ValveParams
 
 N_DRAWS = 1000
 DRAW_SEED = 20150101
-_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(24)
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(12)
+_SUMMARY_LEVELS = np.array([0.05, 0.10, 0.50, 0.95])
 
 
 @lru_cache(maxsize=4)
@@ -145,16 +146,22 @@ class WearTrend:
 class Summary:
     mean: float
     p05: float
+    p10: float
     p50: float
     p95: float
 
     def as_dict(self) -> dict[str, float]:
-        return {"mean": self.mean, "p05": self.p05, "p50": self.p50, "p95": self.p95}
+        return {"mean": self.mean, "p05": self.p05, "p10": self.p10, "p50": self.p50, "p95": self.p95}
 
     @classmethod
     def of(cls, x: np.ndarray) -> "Summary":
-        p05, p50, p95 = np.percentile(x, [5.0, 50.0, 95.0])
-        return cls(mean=float(np.mean(x)), p05=float(p05), p50=float(p50), p95=float(p95))
+        """Mean and percentiles (linear interpolation, as numpy's default) of draws ``x`` (m,)."""
+        xs = np.sort(x)
+        pos = _SUMMARY_LEVELS * (xs.size - 1)
+        lo = np.floor(pos).astype(np.intp)
+        hi = np.minimum(lo + 1, xs.size - 1)
+        q = xs[lo] + (pos - lo) * (xs[hi] - xs[lo])
+        return cls(mean=float(xs.mean()), p05=float(q[0]), p10=float(q[1]), p50=float(q[2]), p95=float(q[3]))
 
 
 @dataclass(frozen=True, slots=True)
@@ -197,17 +204,16 @@ def rul_distribution(params: ValveParams, surrogate: SurrogateFit | None, mean_b
         inside = alive & surrogate.domain.contains(b, w)
         rul100[inside] = surrogate.rul_full_motion_s(b[inside], w[inside])
     outside = np.flatnonzero(alive & ~inside)
-    if outside.size:
-        model = params.model_vector()
-        for i in outside:  # Algorithm 1 directly: never extrapolate the fit
-            rul100[i] = simulate_to_eol(float(b[i]), float(w[i]), model, params.min_steady_speed, rul_cap_s)
+    if outside.size:  # Algorithm 1 directly: never extrapolate the fit
+        rul100[outside] = simulate_to_eol_many(b[outside], w[outside], params.model_vector(),
+                                               params.min_steady_speed, rul_cap_s)
     if trend_slope != 0.0 and np.any(alive):
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = trend_life_integral(params, b[alive], w[alive], trend_slope) / (
                 quasi_steady_life_integral(params, b[alive]) / w[alive])
         rul100[alive] = np.where(np.isfinite(ratio), rul100[alive] * ratio, rul_cap_s)
     rul100 = np.minimum(rul100, rul_cap_s)
-    f = np.clip(fraction.ppf(u), 1e-6, 1.0)
+    f = np.clip(fraction.ppf_fast(u), 1e-6, 1.0)
     rul = np.minimum(rul100 / f, rul_cap_s)  # eq. 20
     k = params.motor_constant
     speed = params.supply_voltage * k / (k * k + np.maximum(b, 1e-12) * params.resistance)

@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit
 
 from prognostics.errors import ValveModelError
-from prognostics.valve import DEG_PER_RAD, lumped_transition
+from prognostics.valve import DEG_PER_RAD, FASTMATH, lumped_transition
 
 N_STATE = 4
 I_THETA, I_OMEGA, I_FRICTION, I_WEAR = range(N_STATE)
@@ -146,7 +146,7 @@ class FilterState:
 # -- compiled kernels ----------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def cholesky_lower(a, out):
     """Lower Cholesky factor of a small SPD matrix into ``out``; False if not positive definite."""
     n = a.shape[0]
@@ -169,7 +169,7 @@ def cholesky_lower(a, out):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def repair_covariance(p):
     """Make ``p`` symmetric positive definite in place, keeping its variances' scales.
 
@@ -195,7 +195,7 @@ def repair_covariance(p):
             p[j, i] = v
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def sigma_points(x, p, lam, out, work):
     """Scaled sigma points of N(x, p) into ``out`` (2n+1, n); False if p is not PD."""
     n = x.shape[0]
@@ -211,12 +211,12 @@ def sigma_points(x, p, lam, out, work):
     return True
 
 
-@njit(cache=True)
-def unscented_update(x, p, q, sig_f, z_deg, r_var, wm, wc):
+@njit(cache=True, fastmath=FASTMATH)
+def unscented_update(x, p, q, sig_f, z_deg, r_var, wm, wc, pxz):
     """Prior from propagated sigma points ``sig_f`` (2n+1, n), then the update with the
     position measurement z_deg (eq. 15: y = theta in degrees), in place on x (n,), p (n, n).
 
-    The update reuses the propagated points (filterpy 1.4.5's behaviour).
+    The update reuses the propagated points (filterpy 1.4.5's behaviour); pxz (n,) is scratch.
     """
     n = x.shape[0]
     m = sig_f.shape[0]
@@ -235,7 +235,7 @@ def unscented_update(x, p, q, sig_f, z_deg, r_var, wm, wc):
     for i in range(m):
         zp += wm[i] * sig_f[i, 0] * 180.0 / math.pi
     s_zz = r_var
-    pxz = np.zeros(n)
+    pxz[:] = 0.0
     for i in range(m):
         dz = sig_f[i, 0] * 180.0 / math.pi - zp
         s_zz += wc[i] * dz * dz
@@ -255,27 +255,25 @@ def unscented_update(x, p, q, sig_f, z_deg, r_var, wm, wc):
             p[b, a] = v
 
 
-@njit(cache=True)
-def ukf_step(x, p, q, theta_d, z_deg, r_var, dt, n_sub, model, lam, wm, wc, sig, sig_f, work):
+@njit(cache=True, fastmath=FASTMATH)
+def ukf_step(x, p, q, theta_d, z_deg, r_var, dt, n_sub, model, lam, wm, wc, sig, sig_f, work, vec):
     """One step of the lumped-model filter in place: sigma points of (x, p), propagation over
     dt with ``n_sub`` substeps at set-point theta_d, then the update with z_deg.
 
-    x (4,), p (4, 4), q (4, 4) process noise of this step; sig, sig_f (9, 4) and work (4, 4)
-    are scratch. Returns False when p had to be repaired before drawing sigma points.
+    x (4,), p (4, 4), q (4, 4) process noise of this step; sig, sig_f (9, 4), work (4, 4) and
+    vec (4,) are scratch. Returns False when p had to be repaired before drawing sigma points.
     """
     ok = sigma_points(x, p, lam, sig, work)
     if not ok:
         repair_covariance(p)
         sigma_points(x, p, lam, sig, work)
-    out = np.empty(x.shape[0])
     for i in range(sig.shape[0]):
-        lumped_transition(sig[i], theta_d, dt, n_sub, model, out)
-        sig_f[i, :] = out
-    unscented_update(x, p, q, sig_f, z_deg, r_var, wm, wc)
+        lumped_transition(sig[i], theta_d, dt, n_sub, model, sig_f[i])
+    unscented_update(x, p, q, sig_f, z_deg, r_var, wm, wc, vec)
     return ok
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True, fastmath=FASTMATH)
 def run_filter(x, p, log_rho, converged, t_prev, u_prev, t, theta_d, z_deg, model, tun, lam, wm, wc,
                omega_out, b_out, w_out, pbb_out, pww_out, dt_out):
     """Filter a batch in place; returns (log_rho, converged, repairs, reacquisitions).
@@ -289,6 +287,7 @@ def run_filter(x, p, log_rho, converged, t_prev, u_prev, t, theta_d, z_deg, mode
     sig = np.empty((m, n_state))
     sig_f = np.empty((m, n_state))
     work = np.empty((n_state, n_state))
+    vec = np.empty(n_state)
     q = np.zeros((n_state, n_state))
     gap = tun[T_GAP]
     max_sub = tun[T_MAX_SUBSTEP]
@@ -323,7 +322,7 @@ def run_filter(x, p, log_rho, converged, t_prev, u_prev, t, theta_d, z_deg, mode
             q[2, 2] = tun[T_Q_FRICTION] * x[2] * x[2] * dt
             q[3, 3] = (rho * x[3]) ** 2 * dt
             if not ukf_step(x, p, q, prev_u, z_deg[k], r_var, dt, n_sub, model, lam, wm, wc,
-                                      sig, sig_f, work):
+                            sig, sig_f, work, vec):
                 repairs += 1
             # variance control of w_b's relative spread (Daigle & Goebel 2013)
             spread = math.sqrt(max(p[3, 3], 0.0)) / max(abs(x[3]), 1e-300)

@@ -17,6 +17,7 @@ from scipy import special
 # Until blocks are available, one independent observation of "moving or not" per this many
 # seconds of usage is assumed (a few strokes).
 PRIOR_CORRELATION_S = 60.0
+_PPF_GRID = np.concatenate([[1e-6], np.linspace(0.0, 1.0, 129)[1:-1], [1 - 1e-6]])
 
 
 @dataclass(frozen=True, slots=True)
@@ -54,6 +55,11 @@ class FractionEstimate:
     def ppf(self, u: np.ndarray) -> np.ndarray:
         """Quantiles at probabilities ``u`` (any shape)."""
         return special.betaincinv(self.a, self.b, u)
+
+    def ppf_fast(self, u: np.ndarray) -> np.ndarray:
+        """Quantiles at ``u`` interpolated from 129 exact ones (for many draws at once)."""
+        grid = _PPF_GRID
+        return np.interp(u, grid, special.betaincinv(self.a, self.b, grid))
 
 
 def update_usage(state: UsageState, dt_usage_s: np.ndarray, moving: np.ndarray, block_s: float) -> UsageState:

@@ -20,6 +20,10 @@ FULL_STROKE_RAD = math.pi / 2.0  # quarter-turn valve
 COMMAND_MIN_MA = 4.0
 COMMAND_SPAN_MA = 16.0
 
+# Floating-point relaxations for the compiled kernels: contraction and reassociation only.
+# NaN/inf semantics are kept ("nnan"/"ninf" would break the first-sample and gap checks).
+FASTMATH = {"contract", "reassoc", "arcp", "nsz"}
+
 # Layout of the packed model vector handed to compiled kernels.
 M_INERTIA, M_MOTOR_CONSTANT, M_RESISTANCE, M_FRICTION, M_SUPPLY_VOLTAGE, M_DEADBAND = range(6)
 MODEL_VECTOR_SIZE = 6
@@ -121,7 +125,7 @@ def setpoint_to_command_ma(setpoint_rad: np.ndarray | float):
 # -- compiled kernels ----------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def drive_voltage(theta: float, theta_d: float, deadband: float, supply_voltage: float) -> float:
     """Positioner output voltage (eqs. 13-14)."""
     e = theta_d - theta
@@ -132,22 +136,22 @@ def drive_voltage(theta: float, theta_d: float, deadband: float, supply_voltage:
     return 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def _segment(theta, omega, w_inf, tau, h):
     """Exact solution of omega' = (w_inf - omega)/tau, theta' = omega over h.
 
     Returns (theta, omega, integral of omega^2 over h).
     """
-    e = math.exp(-h / tau)
-    d = omega - w_inf
     one_e = -math.expm1(-h / tau)
+    e = 1.0 - one_e
+    d = omega - w_inf
     theta_new = theta + w_inf * h + d * tau * one_e
     omega_new = w_inf + d * e
     int_w2 = w_inf * w_inf * h + 2.0 * w_inf * d * tau * one_e + 0.5 * d * d * tau * (1.0 - e * e)
     return theta_new, omega_new, int_w2
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def _crossing_time(theta0, omega0, w_inf, tau, boundary, h):
     """Time s in (0, h] at which the exact trajectory reaches ``boundary``.
 
@@ -194,7 +198,7 @@ def _crossing_time(theta0, omega0, w_inf, tau, boundary, h):
     return s
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def advance(theta, omega, friction, resistance, theta_d, h, model):
     """Advance positioner and motor over ``h`` seconds with the set-point held.
 
@@ -257,7 +261,7 @@ def advance(theta, omega, friction, resistance, theta_d, h, model):
     return th1, om1, int_w2, int_vi
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def lumped_transition(state, theta_d, dt, n_sub, model, out):
     """Lumped-damage model over one sample period: state [theta, omega, b, w_b] -> out.
 
@@ -273,14 +277,16 @@ def lumped_transition(state, theta_d, dt, n_sub, model, out):
     h = dt / n_sub
     for _ in range(n_sub):
         theta, omega, int_w2, _ = advance(theta, omega, b, r, theta_d, h, model)
-        b = b * math.exp(w * int_w2)
+        g = w * int_w2
+        # exp(g) - 1 by its series when tiny (the usual case: g ~ 1e-5 per sample)
+        b = b * (1.0 + g * (1.0 + 0.5 * g * (1.0 + g / 3.0))) if abs(g) < 1e-4 else b * math.exp(g)
     out[0] = theta
     out[1] = omega
     out[2] = b
     out[3] = w
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def full_transition(theta, omega, b, r, w_b, w_r, theta_d, dt, n_sub, model):
     """Full model with friction and resistance wear over one sample period (eqs. 5-17).
 

@@ -70,7 +70,7 @@ def test_step_by_step_agreement_with_filterpy():
         ref.predict()
         ref.update(np.array([tel.position_deg[k]]))
         assert ukf_step(x, p, q, theta_d[k - 1], tel.position_deg[k], r_var, DT, N_SUB, MODEL, lam, wm, wc,
-                        sig, sig_f, work)
+                        sig, sig_f, work, np.empty(4))
         scale_x = np.abs(ref.x) + 1e-12
         worst_x = max(worst_x, float(np.max(np.abs(x - ref.x) / scale_x)))
         worst_p = max(worst_p, float(np.max(np.abs(p - ref.P)) / np.max(np.abs(ref.P))))
@@ -120,7 +120,7 @@ def test_matches_linear_kalman_filter_on_a_linear_model(with_process_noise):
         for i in range(9):
             _linear_fx(sig[i], dt, out)
             sig_f[i] = out
-        unscented_update(x_u, p_u, q, sig_f, z, r_var, wm, wc)
+        unscented_update(x_u, p_u, q, sig_f, z, r_var, wm, wc, np.empty(4))
         np.testing.assert_allclose(x_u, x_kf, rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(p_u, p_kf, rtol=1e-9, atol=1e-15)
 
