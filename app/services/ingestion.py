@@ -17,6 +17,7 @@ from prognostics import PrognosticsError, ValveEstimate, ingest, initial_estimat
 
 from app.db import Database
 from app.errors import InvalidInput, NotFound, StaleBatch
+from app.events import publish_prognoses
 from app.models import Valve
 from app.models.types import utcnow
 from app.repositories import telemetry as telemetry_repo
@@ -133,4 +134,5 @@ def ingest_batches(db: Database, batches: list[TelemetryBatch], *,
             for column, value in summary_columns(state.prognosis).items():
                 setattr(v, column, value)
             v.updated_at = now
+        publish_prognoses(session, results, valves)  # live dashboards; delivered on commit
         return results

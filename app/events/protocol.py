@@ -1,0 +1,38 @@
+"""The prognosis event: its NOTIFY payload form (PostgreSQL) and the WebSocket message sent to clients."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import orjson
+
+# PostgreSQL refuses NOTIFY payloads of 8000 bytes or more; larger prognoses travel by reference
+NOTIFY_PAYLOAD_LIMIT = 7900
+
+
+@dataclass(frozen=True)
+class PrognosisEvent:
+    """A prognosis after one accepted batch. ``prognosis`` is None when only the reference
+    (valve_id, last_t) came through and the receiver must load the snapshot itself."""
+
+    valve_id: str
+    site: str | None
+    last_t: float | None
+    prognosis: dict[str, Any] | None
+
+    def notify_payload(self, limit: int = NOTIFY_PAYLOAD_LIMIT) -> str:
+        full = orjson.dumps({"v": self.valve_id, "s": self.site, "t": self.last_t, "p": self.prognosis})
+        if len(full) <= limit:
+            return full.decode()
+        return orjson.dumps({"v": self.valve_id, "s": self.site, "t": self.last_t}).decode()
+
+    @classmethod
+    def from_notify_payload(cls, payload: str) -> "PrognosisEvent":
+        data = orjson.loads(payload)
+        return cls(valve_id=data["v"], site=data.get("s"), last_t=data.get("t"), prognosis=data.get("p"))
+
+    def message(self) -> str:
+        """The WebSocket text frame: the same prognosis object as GET /valves/{id}/prognosis."""
+        return orjson.dumps({"type": "prognosis", "valve_id": self.valve_id, "site": self.site,
+                             "prognosis": self.prognosis}).decode()
