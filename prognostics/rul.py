@@ -28,9 +28,11 @@ from functools import lru_cache
 
 import numpy as np
 
-from prognostics.surrogate import SurrogateFit, simulate_to_eol_many
+from numba import njit
+
+from prognostics.surrogate import SurrogateFit, simulate_to_eol
 from prognostics.usage import FractionEstimate
-from prognostics.valve import FULL_STROKE_RAD, ValveParams
+from prognostics.valve import FASTMATH, FULL_STROKE_RAD, ValveParams
 
 N_DRAWS = 1000
 DRAW_SEED = 20150101
@@ -51,39 +53,67 @@ def standard_draws(n: int = N_DRAWS, seed: int = DRAW_SEED) -> tuple[np.ndarray,
     return z, u
 
 
+@njit(cache=True, fastmath=FASTMATH)
+def _quasi_steady_life(b, k, r, vu, b_eol):
+    """w_b * RUL_100% at steady speed: the integral of db / (b omega_ss(b)^2) from b to b_eol."""
+    b = min(max(b, 1e-12), b_eol)
+    k2 = k * k
+    g = k2 * k2 * math.log(b_eol / b) + 2.0 * k2 * r * (b_eol - b) + 0.5 * r * r * (b_eol * b_eol - b * b)
+    return g / (vu * vu * k2)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _trend_life(b, w, slope, k, r, vu, b_eol, nodes, weights):
+    """RUL_100% when the wear rate follows w + slope (b' - b): Gauss-Legendre on [b, b_eol].
+
+    inf where the rate is not positive somewhere on the way.
+    """
+    lo = min(b, b_eol)
+    if w <= 0.0 or w + slope * (b_eol - lo) <= 0.0:
+        return math.inf
+    half = 0.5 * (b_eol - lo)
+    acc = 0.0
+    for i in range(nodes.shape[0]):
+        x = lo + half * (1.0 + nodes[i])
+        omega = vu * k / (k * k + x * r)
+        acc += weights[i] / ((w + slope * (x - lo)) * x * omega * omega)
+    return half * acc
+
+
+@njit(cache=True)
+def _quasi_steady_many(b, k, r, vu, b_eol):
+    out = np.empty(b.shape[0])
+    for i in range(b.shape[0]):
+        out[i] = _quasi_steady_life(b[i], k, r, vu, b_eol)
+    return out
+
+
+@njit(cache=True)
+def _trend_many(b, w, slope, k, r, vu, b_eol, nodes, weights):
+    out = np.empty(b.shape[0])
+    for i in range(b.shape[0]):
+        out[i] = _trend_life(b[i], w[i], slope, k, r, vu, b_eol, nodes, weights)
+    return out
+
+
 def quasi_steady_life_integral(params: ValveParams, b: np.ndarray) -> np.ndarray:
     """w_b * RUL_100% when the valve always runs at its steady speed: the integral of
-    db / (b omega_ss(b)^2) from b to the EOL friction, in closed form. Shape of ``b``."""
-    k2 = params.motor_constant**2
-    r = params.resistance
-    b_eol = params.eol_friction
-    b = np.minimum(np.asarray(b, dtype=np.float64), b_eol)
-    b = np.maximum(b, 1e-12)
-    g = (k2 * k2 * np.log(b_eol / b) + 2.0 * k2 * r * (b_eol - b) + 0.5 * r * r * (b_eol**2 - b**2))
-    return g / (params.supply_voltage**2 * k2)
+    db / (b omega_ss(b)^2) from b to the EOL friction, in closed form. Shape (m,)."""
+    b = np.ascontiguousarray(np.atleast_1d(b), dtype=np.float64)
+    return _quasi_steady_many(b, params.motor_constant, params.resistance, params.supply_voltage,
+                              params.eol_friction)
 
 
 def trend_life_integral(params: ValveParams, b: np.ndarray, w: np.ndarray, slope: float) -> np.ndarray:
     """RUL_100% with the wear rate changing along the trend: the integral of
-    db' / ((w + slope (b' - b)) b' omega_ss(b')^2) from b to the EOL friction, shape of ``b``.
+    db' / ((w + slope (b' - b)) b' omega_ss(b')^2) from b to the EOL friction, shape (m,).
 
     Infinite where the trend's rate is not positive somewhere on the way.
     """
-    b = np.asarray(b, dtype=np.float64)
-    w = np.asarray(w, dtype=np.float64)
-    b_eol = params.eol_friction
-    lo = np.minimum(b, b_eol)[..., None]
-    half = 0.5 * (b_eol - lo)
-    nodes = lo + half * (1.0 + _GL_NODES)
-    k = params.motor_constant
-    omega = params.supply_voltage * k / (k * k + nodes * params.resistance)
-    rate = w[..., None] + slope * (nodes - lo)
-    end_rate = w + slope * (b_eol - lo[..., 0])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        integrand = 1.0 / (rate * nodes * omega * omega)
-        out = half[..., 0] * (integrand @ _GL_WEIGHTS)
-    bad = (w <= 0) | (end_rate <= 0)
-    return np.where(bad, np.inf, out)
+    b = np.ascontiguousarray(np.atleast_1d(b), dtype=np.float64)
+    w = np.ascontiguousarray(np.broadcast_to(w, b.shape), dtype=np.float64)
+    return _trend_many(b, w, float(slope), params.motor_constant, params.resistance, params.supply_voltage,
+                       params.eol_friction, _GL_NODES, _GL_WEIGHTS)
 
 
 @dataclass(frozen=True, slots=True)
@@ -156,12 +186,9 @@ class Summary:
     @classmethod
     def of(cls, x: np.ndarray) -> "Summary":
         """Mean and percentiles (linear interpolation, as numpy's default) of draws ``x`` (m,)."""
-        xs = np.sort(x)
-        pos = _SUMMARY_LEVELS * (xs.size - 1)
-        lo = np.floor(pos).astype(np.intp)
-        hi = np.minimum(lo + 1, xs.size - 1)
-        q = xs[lo] + (pos - lo) * (xs[hi] - xs[lo])
-        return cls(mean=float(xs.mean()), p05=float(q[0]), p10=float(q[1]), p50=float(q[2]), p95=float(q[3]))
+        out = np.empty(1 + _SUMMARY_LEVELS.size)
+        _summary(np.array(x, dtype=np.float64), _SUMMARY_LEVELS, out)
+        return cls(*map(float, out))
 
 
 @dataclass(frozen=True, slots=True)
@@ -178,6 +205,87 @@ class RulDistribution:
     trend_slope: float
 
 
+@njit(cache=True, nogil=True, fastmath=FASTMATH)
+def _interp(x, xp, fp):
+    """Linear interpolation of one point on an increasing grid (clamped at the ends)."""
+    n = xp.shape[0]
+    if x <= xp[0]:
+        return fp[0]
+    if x >= xp[n - 1]:
+        return fp[n - 1]
+    lo, hi = 0, n - 1
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if xp[mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    t = (x - xp[lo]) / (xp[hi] - xp[lo])
+    return fp[lo] + t * (fp[hi] - fp[lo])
+
+
+@njit(cache=True, nogil=True, fastmath=FASTMATH)
+def _summary(x, levels, out):
+    """Mean then linear-interpolated percentiles at ``levels`` of x (sorted in place)."""
+    x.sort()
+    out[0] = x.mean()
+    n = x.shape[0]
+    for j in range(levels.shape[0]):
+        pos = levels[j] * (n - 1)
+        lo = int(math.floor(pos))
+        hi = min(lo + 1, n - 1)
+        out[j + 1] = x[lo] + (pos - lo) * (x[hi] - x[lo])
+
+
+@njit(cache=True, nogil=True, fastmath=FASTMATH)
+def _rul_draws(mean_b, mean_w, chol, z, u, f_p, f_q, coef, domain, use_surrogate, model, omega_min,
+               b_eol, slope, cap, nodes, weights, levels, stats):
+    """The draw loop of ``rul_distribution``; fills stats (2, 1 + len(levels)) for RUL_100% and
+    RUL, returns (in-domain count, unbounded count, speed mean, speed std)."""
+    k = model[1]
+    r = model[2]
+    vu = model[4]
+    m = z.shape[0]
+    rul100 = np.empty(m)
+    rul = np.empty(m)
+    inside = 0
+    unbounded = 0
+    s1 = 0.0
+    s2 = 0.0
+    for i in range(m):
+        b = mean_b + chol[0, 0] * z[i, 0]
+        w = mean_w + chol[1, 0] * z[i, 0] + chol[1, 1] * z[i, 1]
+        if b >= b_eol:
+            x = 0.0
+        elif w <= 0.0:
+            x = cap  # never reaches EOL
+        else:
+            if use_surrogate and domain[0] <= b <= domain[1] and domain[2] <= w <= domain[3]:
+                x = (coef[0] + coef[1] * b + coef[2] * b * b) / w  # eq. 26
+                inside += 1
+            else:  # Algorithm 1 directly: never extrapolate the fit
+                x = simulate_to_eol(b, w, model, omega_min, cap)
+            if slope != 0.0:
+                ratio = _trend_life(b, w, slope, k, r, vu, b_eol, nodes, weights) / (
+                    _quasi_steady_life(b, k, r, vu, b_eol) / w)
+                x = x * ratio if math.isfinite(ratio) else cap
+        x = min(x, cap)
+        rul100[i] = x
+        f = _interp(u[i], f_p, f_q)
+        f = min(max(f, 1e-6), 1.0)
+        y = min(x / f, cap)  # eq. 20
+        rul[i] = y
+        if y >= cap:
+            unbounded += 1
+        speed = vu * k / (k * k + max(b, 1e-12) * r)
+        s1 += speed
+        s2 += speed * speed
+    _summary(rul100, levels, stats[0])
+    _summary(rul, levels, stats[1])
+    mean_speed = s1 / m
+    return inside, unbounded, mean_speed, math.sqrt(max(s2 / m - mean_speed * mean_speed, 0.0))
+
+
 def rul_distribution(params: ValveParams, surrogate: SurrogateFit | None, mean_bw: np.ndarray,
                      cov_bw: np.ndarray, fraction: FractionEstimate, usage_time_s: float, *,
                      trend_slope: float = 0.0, rul_cap_s: float = 1e9,
@@ -191,40 +299,27 @@ def rul_distribution(params: ValveParams, surrogate: SurrogateFit | None, mean_b
     try:
         chol = np.linalg.cholesky(cov)
     except np.linalg.LinAlgError:
-        sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-        chol = np.diag(sd)
-    bw = mean_bw + z @ chol.T
-    b, w = bw[:, 0], bw[:, 1]
-    b_eol = params.eol_friction
-    rul100 = np.full(b.shape, rul_cap_s)
-    alive = (b < b_eol) & (w > 0)
-    rul100[b >= b_eol] = 0.0
-    inside = np.zeros(b.shape, dtype=bool)
-    if surrogate is not None and surrogate.success:
-        inside = alive & surrogate.domain.contains(b, w)
-        rul100[inside] = surrogate.rul_full_motion_s(b[inside], w[inside])
-    outside = np.flatnonzero(alive & ~inside)
-    if outside.size:  # Algorithm 1 directly: never extrapolate the fit
-        rul100[outside] = simulate_to_eol_many(b[outside], w[outside], params.model_vector(),
-                                               params.min_steady_speed, rul_cap_s)
-    if trend_slope != 0.0 and np.any(alive):
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = trend_life_integral(params, b[alive], w[alive], trend_slope) / (
-                quasi_steady_life_integral(params, b[alive]) / w[alive])
-        rul100[alive] = np.where(np.isfinite(ratio), rul100[alive] * ratio, rul_cap_s)
-    rul100 = np.minimum(rul100, rul_cap_s)
-    f = np.clip(fraction.ppf_fast(u), 1e-6, 1.0)
-    rul = np.minimum(rul100 / f, rul_cap_s)  # eq. 20
-    k = params.motor_constant
-    speed = params.supply_voltage * k / (k * k + np.maximum(b, 1e-12) * params.resistance)
+        chol = np.diag(np.sqrt(np.clip(np.diag(cov), 0.0, None)))
+    use = surrogate is not None and surrogate.success
+    coef = np.asarray(surrogate.coefficients if use else (0.0, 0.0, 0.0), dtype=np.float64)
+    d = surrogate.domain if use else None
+    domain = np.array([d.friction_min, d.friction_max, d.wear_min, d.wear_max] if d else [0.0, -1.0, 0.0, -1.0])
+    f_p, f_q = fraction.quantile_grid()
+    stats = np.empty((2, 1 + _SUMMARY_LEVELS.size))
+    inside, unbounded, speed_mean, speed_std = _rul_draws(
+        float(mean_bw[0]), float(mean_bw[1]), np.ascontiguousarray(chol), z, u, f_p, f_q, coef, domain, use,
+        params.model_vector(), params.min_steady_speed, params.eol_friction, float(trend_slope), float(rul_cap_s),
+        _GL_NODES, _GL_WEIGHTS, _SUMMARY_LEVELS, stats)
+    full, corrected = (Summary(*map(float, row)) for row in stats)
+    m = z.shape[0]
     return RulDistribution(
-        rul_full_motion_s=Summary.of(rul100),
-        rul_s=Summary.of(rul),
-        eol_usage_s=Summary.of(usage_time_s + rul),  # eq. 21
-        unbounded_fraction=float(np.mean(rul >= rul_cap_s)),
-        in_domain_fraction=float(np.mean(inside)) if surrogate is not None else 0.0,
-        steady_speed_mean=float(np.mean(speed)),
-        steady_speed_std=float(np.std(speed)),
+        rul_full_motion_s=full,
+        rul_s=corrected,
+        eol_usage_s=Summary(*(usage_time_s + v for v in stats[1])),  # eq. 21
+        unbounded_fraction=unbounded / m,
+        in_domain_fraction=inside / m if surrogate is not None else 0.0,
+        steady_speed_mean=speed_mean,
+        steady_speed_std=speed_std,
         trend_slope=float(trend_slope),
     )
 

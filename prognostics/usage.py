@@ -56,10 +56,9 @@ class FractionEstimate:
         """Quantiles at probabilities ``u`` (any shape)."""
         return special.betaincinv(self.a, self.b, u)
 
-    def ppf_fast(self, u: np.ndarray) -> np.ndarray:
-        """Quantiles at ``u`` interpolated from 129 exact ones (for many draws at once)."""
-        grid = _PPF_GRID
-        return np.interp(u, grid, special.betaincinv(self.a, self.b, grid))
+    def quantile_grid(self) -> tuple[np.ndarray, np.ndarray]:
+        """(probabilities, quantiles) at 129 points, to interpolate for many draws at once."""
+        return _PPF_GRID, special.betaincinv(self.a, self.b, _PPF_GRID)
 
 
 def update_usage(state: UsageState, dt_usage_s: np.ndarray, moving: np.ndarray, block_s: float) -> UsageState:
