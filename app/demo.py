@@ -148,7 +148,7 @@ def run_demo(*, valves: int = 12, speed: float = 200.0, port: int = 8000,
     server, thread = _start_server(create_app(settings, start_worker=True), port)
     base = f"http://127.0.0.1:{port}"
     print(f"valve-health demo: serving on {base} (database {path})")
-    print(f"  open {base}/docs for the interactive API; the fleet: {base}{API}/valves?sort=rul")
+    print(f"  open {base}/ for the live fleet dashboard (API documentation: {base}/docs)")
     sys.stdout.flush()
     params = ValveParams()
     try:
@@ -175,7 +175,7 @@ def run_demo(*, valves: int = 12, speed: float = 200.0, port: int = 8000,
             posted = stream(http, members, speed=speed, batch_s=batch_s, t0=float(int(time.time())))
             print(f"valve-health demo: streamed {posted:,} samples; every stream has ended")
             if not exit_when_done:
-                print(f"  still serving on {base}/docs - Ctrl-C to stop")
+                print(f"  still serving the dashboard on {base}/ - Ctrl-C to stop")
                 sys.stdout.flush()
                 while thread.is_alive():
                     time.sleep(0.5)

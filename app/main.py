@@ -9,8 +9,10 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 
 from app.api import errors
-from app.api.routes import health, maintenance, models, telemetry, valves
+from app.api.routes import dashboard_data, health, maintenance, models, telemetry, valves, ws
+from app.dashboard import install as install_dashboard
 from app.db import Database
+from app.events import EventHub
 from app.settings import Settings, get_settings
 
 API_PREFIX = "/api/v1"
@@ -31,6 +33,8 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
         db = Database.from_url(settings.database_url,
                                sqlite_busy_timeout_ms=settings.sqlite_busy_timeout_ms)
         app.state.db = db
+        app.state.events = EventHub(db)  # live prognoses for the WebSocket, from any process
+        await app.state.events.start()
         worker = None
         if start_worker:
             from app.worker import WorkerThread
@@ -42,6 +46,7 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
         finally:
             if worker is not None:
                 worker.stop()
+            await app.state.events.stop()
             db.dispose()
 
     app = FastAPI(
@@ -53,6 +58,8 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
     app.state.settings = settings
     errors.register(app)
     app.include_router(health.router)
-    for router in (models.router, valves.router, telemetry.router, maintenance.router):
+    for router in (models.router, valves.router, telemetry.router, maintenance.router,
+                   dashboard_data.router, ws.router):
         app.include_router(router, prefix=API_PREFIX)
+    install_dashboard(app)
     return app

@@ -24,10 +24,14 @@ def notify(session: Session, payloads: Sequence[str]) -> None:
         )
 
 
-def channel(session_or_connection: Any) -> str:
-    """The channel this connection's schema notifies on."""
-    return str(session_or_connection.execute(text("SELECT :prefix || current_schema()"),
-                                             {"prefix": CHANNEL_PREFIX}).scalar_one())
+async def listen(connection: Any) -> str:
+    """LISTEN on this schema's channel with a psycopg ``AsyncConnection`` (autocommit) -> the channel."""
+    from psycopg import sql
+
+    cursor = await connection.execute("SELECT %s || current_schema()", (CHANNEL_PREFIX,))
+    (name,) = await cursor.fetchone()
+    await connection.execute(sql.SQL("LISTEN {}").format(sql.Identifier(name)))
+    return str(name)
 
 
 def last_snapshot_id(session: Session) -> int:

@@ -1,0 +1,54 @@
+"""Read endpoints the dashboard needs: ``GET /session`` (is a key needed, what may this one do),
+``GET /prognoses`` (the fleet with full prognoses) and ``GET /valves/{valve_id}/samples`` (the
+recent position trace against the command)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Depends, Path, Query
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+
+from app.api.deps import ALLOWED, DbDep, ReadAccess, SettingsDep, _role_for
+from app.schemas.dashboard import FleetPrognoses, RecentSamples, SessionInfo
+from app.schemas.telemetry import ID_PATTERN
+from app.services import dashboard as service
+
+router = APIRouter(tags=["dashboard"])
+ValveId = Annotated[str, Path(pattern=ID_PATTERN)]
+_optional_bearer = HTTPBearer(auto_error=False)
+
+
+@router.get("/session", response_model=SessionInfo)
+def session_info(
+    settings: SettingsDep,
+    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_optional_bearer)],
+) -> dict[str, Any]:
+    """Open: whether keys are required and what the sent key (if any) may do. Always 200, so a
+    sign-in page can check a key without provoking an error response."""
+    keys = settings.api_key_roles
+    if not keys:
+        return {"auth_required": False, "role": None, "can_read": True}
+    role = _role_for(credentials.credentials, keys) if credentials is not None else None
+    return {"auth_required": True, "role": role, "can_read": role in ALLOWED["read"]}
+
+
+@router.get("/prognoses", response_model=FleetPrognoses)
+def fleet_prognoses(
+    _: ReadAccess, db: DbDep,
+    site: Annotated[str | None, Query(max_length=100)] = None,
+    limit: Annotated[int, Query(ge=1, le=1000)] = 1000,
+    offset: Annotated[int, Query(ge=0)] = 0,
+) -> dict[str, Any]:
+    """Every valve with its full latest prognosis, lowest RUL p50 first (valves without one last)."""
+    return service.fleet_prognoses(db, site=site, limit=limit, offset=offset)
+
+
+@router.get("/valves/{valve_id}/samples", response_model=RecentSamples)
+def recent_samples(
+    valve_id: ValveId, _: ReadAccess, db: DbDep,
+    seconds: Annotated[float, Query(gt=0, le=3600, description="how far back from the last sample, s")] = 120.0,
+) -> dict[str, Any]:
+    """The raw samples of the last ``seconds`` (telemetry clock), with the command as a set-point
+    in degrees (eq. 12)."""
+    return service.recent_samples(db, valve_id=valve_id, seconds=seconds)

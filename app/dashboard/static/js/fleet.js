@@ -1,0 +1,206 @@
+// The fleet page: one row per valve, most urgent first, updated live from /api/v1/ws.
+
+import { age, el, hours, num, pct, STALE_AFTER_S, STATUS_LABEL } from "./format.js";
+import { api, liveStream, setLiveState, showSignOut, signIn, takeTokenFromAddress } from "./session.js";
+
+const STATUS_RANK = { end_of_life: 0, tracking: 1, converging: 2, no_data: 3 };
+const valves = new Map(); // valve_id -> {valve_id, label, site, model_id, last_t, prognosis}
+let sortKey = "urgency";
+let sortDir = 1;
+let siteFilter = "";
+let histogram = null;
+let renderPending = false;
+
+const finite = (v) => (Number.isFinite(v) ? v : null);
+const rulP50 = (item) => finite(item.prognosis?.rul_s?.p50);
+const rulP05 = (item) => finite(item.prognosis?.rul_s?.p05);
+const ageOf = (item) => (item.last_t ? Date.now() / 1000 - item.last_t : null);
+
+// a missing value sorts last whichever the direction
+function compareNullable(a, b, dir) {
+  if (a === null && b === null) return 0;
+  if (a === null) return 1;
+  if (b === null) return -1;
+  return (a < b ? -1 : a > b ? 1 : 0) * dir;
+}
+
+const SORTS = {
+  valve_id: (item) => item.valve_id,
+  site: (item) => item.site ?? null,
+  status: (item) => STATUS_RANK[item.prognosis?.status ?? "no_data"] ?? 3,
+  rul_p05: rulP05,
+  moving: (item) => finite(item.prognosis?.moving_fraction?.mean),
+  stroke: (item) => {
+    const p = item.prognosis;
+    return p && Number.isFinite(p.stroke_time_s) ? p.stroke_time_s / p.max_stroke_time_s : null;
+  },
+  age: ageOf,
+};
+
+function compare(a, b) {
+  if (sortKey === "urgency") {
+    // end of life first, then the lowest pessimistic RUL (p05), valves without a prognosis last
+    const rank = compareNullable(SORTS.status(a) === 0 ? 0 : 1, SORTS.status(b) === 0 ? 0 : 1, 1);
+    return (rank || compareNullable(rulP05(a), rulP05(b), sortDir) || compareNullable(rulP50(a), rulP50(b), sortDir)
+            || a.valve_id.localeCompare(b.valve_id));
+  }
+  return compareNullable(SORTS[sortKey](a), SORTS[sortKey](b), sortDir) || a.valve_id.localeCompare(b.valve_id);
+}
+
+function strokeCell(p) {
+  if (!p || !Number.isFinite(p.stroke_time_s)) return el("td", { class: "num", dataset: { col: "stroke" } }, "–");
+  const ratio = p.stroke_time_s / p.max_stroke_time_s;
+  const meter = el("span", { class: "meter" }, el("span", { style: `width:${Math.min(ratio, 1) * 100}%` }));
+  return el("td", {
+    class: `num${ratio >= 1 ? " over" : ratio > 0.85 ? " near" : ""}`, dataset: { col: "stroke" },
+    title: `steady speed ${num(p.steady_speed?.mean, 3)} rad/s (limit ${num(Math.PI / 2 / p.max_stroke_time_s, 3)})`,
+  }, `${num(p.stroke_time_s, 2)} / ${num(p.max_stroke_time_s, 2)} s `, meter);
+}
+
+function row(item) {
+  const p = item.prognosis;
+  const status = p?.status ?? "no_data";
+  const seconds = ageOf(item);
+  const stale = seconds === null || seconds > STALE_AFTER_S;
+  const tr = el("tr", { dataset: { valveId: item.valve_id, status, lastT: item.last_t ?? "" },
+                        class: stale ? "stale" : null });
+  tr.append(
+    el("td", { dataset: { col: "valve" } }, el("a", { href: `/valves/${encodeURIComponent(item.valve_id)}`,
+                                                       title: item.label ?? "" }, item.valve_id)),
+    el("td", { dataset: { col: "site" } }, item.site ?? "–"),
+    el("td", { dataset: { col: "status" } }, el("span", { class: `badge ${status}` }, STATUS_LABEL[status] ?? status)),
+    el("td", { class: "num strong", dataset: { col: "rul" } }, num(hours(rulP50(item)))),
+    el("td", { class: "num", dataset: { col: "band" } },
+       p ? `${num(hours(finite(p.rul_s?.p05)))} – ${num(hours(finite(p.rul_s?.p95)))}` : "–"),
+    el("td", { class: "num", dataset: { col: "moving" } }, pct(p?.moving_fraction?.mean)),
+    strokeCell(p),
+    el("td", { class: `num${stale ? " stale" : ""}`, dataset: { col: "age" } }, age(seconds)),
+  );
+  return tr;
+}
+
+function visible() {
+  return [...valves.values()].filter((v) => !siteFilter || v.site === siteFilter).sort(compare);
+}
+
+function render() {
+  renderPending = false;
+  const items = visible();
+  const body = document.querySelector("#fleet-table tbody");
+  body.replaceChildren(...items.map(row));
+  for (const th of document.querySelectorAll("#fleet-table th")) {
+    th.classList.toggle("sorted", th.dataset.sort === sortKey);
+    th.dataset.dir = th.dataset.sort === sortKey ? (sortDir > 0 ? "asc" : "desc") : "";
+  }
+  const eol = items.filter((v) => v.prognosis?.status === "end_of_life").length;
+  document.getElementById("fleet-count").textContent =
+    `${items.length} valve${items.length === 1 ? "" : "s"}${eol ? `, ${eol} at end of life` : ""}`;
+  updateHistogram(items);
+}
+
+function scheduleRender() {
+  if (renderPending) return;
+  renderPending = true;
+  setTimeout(() => requestAnimationFrame(render), 200); // coalesce bursts of live updates
+}
+
+function histogramData(items) {
+  const values = items.map((v) => hours(rulP50(v))).filter((v) => v !== null);
+  if (!values.length) return [[0], [0]];
+  const max = Math.max(...values) || 1;
+  const bins = Math.min(12, Math.max(4, Math.ceil(Math.sqrt(values.length)) * 2));
+  const width = max / bins;
+  const counts = new Array(bins).fill(0);
+  for (const v of values) counts[Math.min(bins - 1, Math.floor(v / width))] += 1;
+  return [counts.map((_, i) => (i + 0.5) * width), counts];
+}
+
+function updateHistogram(items) {
+  const data = histogramData(items);
+  const box = document.getElementById("rul-histogram");
+  if (!histogram) {
+    histogram = new uPlot({
+      width: box.clientWidth || 600, height: 150,
+      scales: { x: { time: false, range: (u, lo, hi) => [0, hi + (u.data[0][0] || 0.5)] },
+                y: { range: (u, lo, hi) => [0, Math.max(1, hi)] } },
+      axes: [{ label: "RUL p50, usage h" }, { label: "valves", size: 50 }],
+      legend: { show: false }, cursor: { show: false },
+      series: [{}, { label: "valves", fill: "rgba(47, 111, 173, 0.55)", stroke: "#2f6fad",
+                     paths: uPlot.paths.bars({ size: [0.9, 80] }), points: { show: false } }],
+    }, data, box);
+    window.addEventListener("resize", () => histogram.setSize({ width: box.clientWidth, height: 150 }));
+  } else {
+    histogram.setData(data);
+  }
+}
+
+function updateSites() {
+  const select = document.getElementById("site-filter");
+  const sites = [...new Set([...valves.values()].map((v) => v.site).filter(Boolean))].sort();
+  const have = [...select.options].map((o) => o.value).filter(Boolean);
+  if (sites.join("\n") === have.join("\n")) return;
+  select.replaceChildren(el("option", { value: "" }, "all sites"),
+                         ...sites.map((s) => el("option", { value: s }, s)));
+  select.value = sites.includes(siteFilter) ? siteFilter : "";
+}
+
+async function load() {
+  const items = [];
+  for (let offset = 0; ; offset += 1000) {
+    const page = await api("/prognoses", { limit: 1000, offset });
+    items.push(...page.items);
+    if (items.length >= page.total || !page.items.length) break;
+  }
+  valves.clear();
+  for (const item of items) valves.set(item.valve_id, item);
+  updateSites();
+  render();
+}
+
+let reloadTimer = null;
+function reloadSoon() {
+  clearTimeout(reloadTimer);
+  reloadTimer = setTimeout(() => load().catch(showError), 300);
+}
+
+function onPrognosis(message) {
+  const item = valves.get(message.valve_id);
+  if (!item) return reloadSoon(); // a valve registered after the page loaded
+  const p = message.prognosis;
+  if (item.prognosis && item.prognosis.samples > p.samples) return; // older than what we show
+  item.prognosis = p;
+  item.last_t = p.last_t;
+  if (message.site !== undefined) item.site = message.site;
+  scheduleRender();
+}
+
+function showError(error) {
+  const box = document.getElementById("fleet-error");
+  box.hidden = false;
+  box.textContent = `Could not load the fleet: ${error.message}`;
+}
+
+async function main() {
+  takeTokenFromAddress();
+  const info = await signIn();
+  showSignOut(info);
+  document.getElementById("fleet").hidden = false;
+  for (const th of document.querySelectorAll("#fleet-table th[data-sort]")) {
+    th.addEventListener("click", () => {
+      sortDir = th.dataset.sort === sortKey ? -sortDir : 1;
+      sortKey = th.dataset.sort;
+      render();
+    });
+  }
+  document.getElementById("site-filter").addEventListener("change", (event) => {
+    siteFilter = event.target.value;
+    render();
+  });
+  await load();
+  // every (re)connection reloads the fleet: events from before the subscription (or while
+  // disconnected) are not replayed
+  liveStream({ onMessage: onPrognosis, onState: setLiveState, onOpen: reloadSoon });
+  setInterval(scheduleRender, 5000); // ages and staleness move on without new data
+}
+
+main().catch(showError);

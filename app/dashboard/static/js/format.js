@@ -1,0 +1,41 @@
+// Numbers as the dashboard shows them: usage hours, percentages, ages, status names.
+
+export const HOUR_S = 3600;
+export const STALE_AFTER_S = 300; // last telemetry older than this stands out
+
+export function num(value, digits = 2) {
+  if (value === null || value === undefined || !Number.isFinite(value)) return "–";
+  const abs = Math.abs(value);
+  if (abs !== 0 && (abs < 0.01 || abs >= 1e5)) return value.toExponential(digits - 1 > 0 ? digits - 1 : 1);
+  if (abs >= 100) return value.toFixed(0);
+  if (abs >= 10) return value.toFixed(Math.max(digits - 1, 0));
+  return value.toFixed(digits);
+}
+
+export const hours = (seconds) => (seconds === null || seconds === undefined ? null : seconds / HOUR_S);
+export const pct = (fraction) => (Number.isFinite(fraction) ? `${Math.round(fraction * 100)}%` : "–");
+
+export function age(seconds) {
+  if (!Number.isFinite(seconds)) return "never";
+  if (seconds < 0) seconds = 0;
+  if (seconds < 90) return `${Math.round(seconds)} s ago`;
+  if (seconds < 5400) return `${Math.round(seconds / 60)} min ago`;
+  if (seconds < 172800) return `${Math.round(seconds / 3600)} h ago`;
+  return `${Math.round(seconds / 86400)} d ago`;
+}
+
+export const STATUS_LABEL = {
+  no_data: "no data", converging: "converging", tracking: "tracking", end_of_life: "end of life",
+};
+
+export function el(tag, attrs = {}, ...children) {
+  const node = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs)) {
+    if (v === null || v === undefined || v === false) continue;
+    if (k === "class") node.className = v;
+    else if (k === "dataset") Object.assign(node.dataset, v);
+    else node.setAttribute(k, v === true ? "" : v);
+  }
+  node.append(...children.filter((c) => c !== null && c !== undefined));
+  return node;
+}

@@ -1,0 +1,232 @@
+// One valve: b, w_b, RUL and f_m over usage time with their spread, the recent position trace
+// against the command, a usage-range selection and a CSV export; appended to live.
+
+import { age, el, hours, num, pct, STALE_AFTER_S, STATUS_LABEL } from "./format.js";
+import { api, liveStream, setLiveState, showSignOut, signIn, takeTokenFromAddress } from "./session.js";
+
+const valveId = decodeURIComponent(window.location.pathname.replace(/\/+$/, "").split("/").pop());
+const TRACE_S = 120;
+const CHART_HEIGHT = 220;
+const HISTORY_PAGE = 10000;
+const HISTORY_MAX = 200000;
+
+let valve = null; // {valve_id, label, site, model_id, ...} from /prognoses
+let snapshots = []; // {last_t, usage_time_s, samples, prognosis}, in time order
+let range = "all";
+const charts = {};
+let syncing = false;
+
+const finite = (v) => (Number.isFinite(v) ? v : null);
+const plus = (m, s, k) => (finite(m) === null || finite(s) === null ? null : m + k * s);
+
+function columns() {
+  const cols = { x: [], b: [[], [], []], w: [[], [], []], rul: [[], [], []], fm: [[], [], []] };
+  for (const snap of snapshots) {
+    const p = snap.prognosis;
+    cols.x.push(snap.usage_time_s / 3600);
+    const fr = p.friction ?? {}, wr = p.wear_rate ?? {}, rul = p.rul_s ?? {}, mf = p.moving_fraction ?? {};
+    cols.b[0].push(finite(fr.mean)); cols.b[1].push(plus(fr.mean, fr.std, -2)); cols.b[2].push(plus(fr.mean, fr.std, 2));
+    cols.w[0].push(finite(wr.mean)); cols.w[1].push(plus(wr.mean, wr.std, -2)); cols.w[2].push(plus(wr.mean, wr.std, 2));
+    cols.rul[0].push(hours(finite(rul.p50))); cols.rul[1].push(hours(finite(rul.p05))); cols.rul[2].push(hours(finite(rul.p95)));
+    cols.fm[0].push(finite(mf.mean)); cols.fm[1].push(finite(mf.p05)); cols.fm[2].push(finite(mf.p95));
+  }
+  return cols;
+}
+
+function syncX(u, key) {
+  if (key !== "x" || syncing) return;
+  syncing = true;
+  for (const other of Object.values(charts)) {
+    if (other !== u && other.usage) other.setScale("x", { min: u.scales.x.min, max: u.scales.x.max });
+  }
+  syncing = false;
+}
+
+function bandChart(id, { label, color, fill, yLabel, digits = 3, lowLabel = "−2σ", highLabel = "+2σ" }) {
+  const box = document.getElementById(id);
+  const edge = { stroke: color, width: 1, dash: [4, 3], points: { show: false } };
+  const u = new uPlot({
+    width: box.clientWidth || 500, height: CHART_HEIGHT,
+    scales: { x: { time: false } },
+    cursor: { sync: { key: "usage" } },
+    axes: [{ label: "usage time, h" }, { label: yLabel, size: 70, values: (_, ticks) => ticks.map((t) => num(t, digits)) }],
+    series: [
+      { label: "usage h", value: (_, v) => num(v, 3) },
+      { label, stroke: color, width: 2, points: { show: false }, value: (_, v) => num(v, digits) },
+      { label: lowLabel, ...edge, value: (_, v) => num(v, digits) },
+      { label: highLabel, ...edge, value: (_, v) => num(v, digits) },
+    ],
+    bands: [{ series: [3, 2], fill }],
+    hooks: { setScale: [syncX] },
+  }, [[], [], [], []], box);
+  u.usage = true;
+  charts[id] = u;
+  return u;
+}
+
+function traceChart() {
+  const box = document.getElementById("chart-trace");
+  charts["chart-trace"] = new uPlot({
+    width: box.clientWidth || 900, height: CHART_HEIGHT,
+    scales: { x: { time: false }, y: { range: (u, lo, hi) => [Math.min(-5, lo), Math.max(95, hi)] } },
+    axes: [{ label: "seconds before the last sample" }, { label: "°", size: 50 }],
+    series: [
+      { label: "t, s", value: (_, v) => num(v, 2) },
+      { label: "command (set-point)", stroke: "#8a8f98", width: 2, dash: [6, 4], points: { show: false },
+        value: (_, v) => num(v, 1) },
+      { label: "position", stroke: "#2f6fad", width: 1.5, points: { show: false }, value: (_, v) => num(v, 1) },
+    ],
+  }, [[], [], []], box);
+}
+
+function applyRange() {
+  const lastH = snapshots.length ? snapshots[snapshots.length - 1].usage_time_s / 3600 : null;
+  for (const u of Object.values(charts)) {
+    if (!u.usage || lastH === null) continue;
+    if (range === "all") {
+      const xs = u.data[0];
+      if (xs.length) u.setScale("x", { min: xs[0], max: xs[xs.length - 1] > xs[0] ? xs[xs.length - 1] : xs[0] + 1e-3 });
+    } else {
+      u.setScale("x", { min: Math.max(0, lastH - Number(range) / 3600), max: lastH });
+    }
+  }
+}
+
+function drawHistory() {
+  const c = columns();
+  syncing = true; // setData re-ranges each chart; the range below is applied to all at once
+  charts["chart-friction"].setData([c.x, ...c.b]);
+  charts["chart-wear"].setData([c.x, ...c.w]);
+  charts["chart-rul"].setData([c.x, ...c.rul]);
+  charts["chart-fm"].setData([c.x, ...c.fm]);
+  syncing = false;
+  applyRange();
+}
+
+function summary() {
+  const p = snapshots.length ? snapshots[snapshots.length - 1].prognosis : valve?.prognosis;
+  const status = p?.status ?? "no_data";
+  document.getElementById("valve-title").textContent = valveId;
+  document.title = `valve-health · ${valveId}`;
+  const lastT = p?.last_t ?? valve?.last_t;
+  const seconds = lastT ? Date.now() / 1000 - lastT : null;
+  const fact = (name, value, extra = {}) => el("div", { class: "fact", ...extra }, el("span", {}, name), el("strong", {}, value));
+  const rul = p?.rul_s ?? {};
+  document.getElementById("summary").replaceChildren(
+    el("div", { class: "fact" }, el("span", {}, valve?.label ?? ""),
+       el("strong", {}, el("span", { class: `badge ${status}`, dataset: { col: "status" } }, STATUS_LABEL[status] ?? status))),
+    fact("site", valve?.site ?? "–"),
+    fact("RUL p50 (usage h)", num(hours(finite(rul.p50)))),
+    fact("p05–p95 (h)", `${num(hours(finite(rul.p05)))} – ${num(hours(finite(rul.p95)))}`),
+    fact("usage (h)", num(hours(p?.usage_time_s))),
+    fact("moving", pct(p?.moving_fraction?.mean)),
+    fact("90° stroke / limit", p && Number.isFinite(p.stroke_time_s)
+      ? `${num(p.stroke_time_s)} / ${num(p.max_stroke_time_s)} s` : "–"),
+    fact("last telemetry", age(seconds), { class: `fact${seconds === null || seconds > STALE_AFTER_S ? " stale" : ""}` }),
+  );
+}
+
+async function loadHistory() {
+  const items = [];
+  let since = null;
+  do {
+    const page = await api(`/valves/${encodeURIComponent(valveId)}/history`, { since, limit: HISTORY_PAGE });
+    items.push(...page.items);
+    since = page.next_since;
+  } while (since !== null && items.length < HISTORY_MAX);
+  snapshots = items;
+}
+
+async function loadTrace() {
+  const s = await api(`/valves/${encodeURIComponent(valveId)}/samples`, { seconds: TRACE_S });
+  const end = s.t.length ? s.t[s.t.length - 1] : 0;
+  charts["chart-trace"].setData([s.t.map((t) => t - end), s.command_deg, s.position_deg]);
+}
+
+async function loadValve() {
+  // the fleet listing carries label, site and model; one page of it is enough to find the valve
+  for (let offset = 0; ; offset += 1000) {
+    const page = await api("/prognoses", { limit: 1000, offset });
+    valve = page.items.find((v) => v.valve_id === valveId) ?? null;
+    if (valve || offset + page.items.length >= page.total || !page.items.length) break;
+  }
+  if (!valve) throw new Error(`valve ${valveId} is not registered`);
+}
+
+async function reload() {
+  await Promise.all([loadHistory(), loadTrace()]);
+  drawHistory();
+  summary();
+}
+
+let drawTimer = null;
+let traceTimer = null;
+function onPrognosis(message) {
+  const p = message.prognosis;
+  const last = snapshots[snapshots.length - 1];
+  if (last && !(p.last_t > last.last_t)) return;
+  snapshots.push({ last_t: p.last_t, usage_time_s: p.usage_time_s, samples: p.samples, prognosis: p });
+  drawTimer ??= setTimeout(() => { drawTimer = null; drawHistory(); summary(); }, 300);
+  traceTimer ??= setTimeout(() => { traceTimer = null; loadTrace().catch(showError); }, 1500);
+}
+
+function csv() {
+  const x = charts["chart-rul"].scales.x;
+  // the snapshots in the usage range the charts show (selection or zoom)
+  const shown = (h) => !Number.isFinite(x.min) || (h >= x.min - 1e-9 && h <= x.max + 1e-9);
+  const rows = snapshots.filter((s) => shown(s.usage_time_s / 3600));
+  const header = ["last_t", "usage_time_s", "samples", "status", "friction_mean", "friction_std",
+                  "wear_rate_mean", "wear_rate_std", "rul_mean_s", "rul_p05_s", "rul_p50_s", "rul_p95_s",
+                  "moving_fraction_mean", "moving_fraction_p05", "moving_fraction_p95",
+                  "steady_speed_mean", "stroke_time_s"];
+  const cell = (v) => (v === null || v === undefined ? "" : String(v));
+  const lines = rows.map(({ last_t, usage_time_s, samples, prognosis: p }) => [
+    last_t, usage_time_s, samples, p.status, p.friction?.mean, p.friction?.std, p.wear_rate?.mean,
+    p.wear_rate?.std, p.rul_s?.mean, p.rul_s?.p05, p.rul_s?.p50, p.rul_s?.p95, p.moving_fraction?.mean,
+    p.moving_fraction?.p05, p.moving_fraction?.p95, p.steady_speed?.mean, p.stroke_time_s,
+  ].map(cell).join(","));
+  return [header.join(","), ...lines].join("\n") + "\n";
+}
+
+function exportCsv() {
+  const blob = new Blob([csv()], { type: "text/csv" });
+  const link = el("a", { href: URL.createObjectURL(blob), download: `${valveId}-history.csv` });
+  document.body.append(link);
+  link.click();
+  link.remove();
+  setTimeout(() => URL.revokeObjectURL(link.href), 10000);
+}
+
+function showError(error) {
+  const box = document.getElementById("valve-error");
+  box.hidden = false;
+  box.textContent = `Could not load valve ${valveId}: ${error.message}`;
+}
+
+async function main() {
+  takeTokenFromAddress();
+  const info = await signIn();
+  showSignOut(info);
+  document.getElementById("valve").hidden = false;
+  bandChart("chart-friction", { label: "b", color: "#b5462f", fill: "rgba(181, 70, 47, 0.15)", yLabel: "b" });
+  bandChart("chart-wear", { label: "w_b", color: "#7a4fb0", fill: "rgba(122, 79, 176, 0.15)", yLabel: "w_b" });
+  bandChart("chart-rul", { label: "RUL p50", color: "#d97a00", fill: "rgba(217, 122, 0, 0.18)", yLabel: "h", digits: 2,
+                           lowLabel: "p05", highLabel: "p95" });
+  bandChart("chart-fm", { label: "f_m", color: "#2f8f5b", fill: "rgba(47, 143, 91, 0.18)", yLabel: "f_m", digits: 2,
+                          lowLabel: "p05", highLabel: "p95" });
+  traceChart();
+  window.addEventListener("resize", () => {
+    for (const [id, u] of Object.entries(charts)) {
+      u.setSize({ width: document.getElementById(id).clientWidth, height: CHART_HEIGHT });
+    }
+  });
+  document.getElementById("range").addEventListener("change", (event) => { range = event.target.value; applyRange(); });
+  document.getElementById("export-csv").addEventListener("click", exportCsv);
+  await loadValve();
+  await reload();
+  liveStream({ valveId, onMessage: onPrognosis, onState: setLiveState,
+               onOpen: () => reload().catch(showError) });
+  setInterval(summary, 5000);
+}
+
+main().catch(showError);

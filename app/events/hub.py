@@ -1,0 +1,92 @@
+"""In-process fan-out of prognosis events to WebSocket subscribers, each with a bounded queue.
+
+The hub never waits for a client: a subscriber whose queue is full is dropped (its socket is
+closed by its handler), so a slow or stuck browser cannot hold up the others or ingestion.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from dataclasses import dataclass, field
+
+from app.db import Database
+from app.events.protocol import PrognosisEvent
+
+log = logging.getLogger("valve_health.events")
+
+QUEUE_SIZE = 256  # messages a client may fall behind before it is dropped
+
+
+@dataclass(eq=False)
+class Subscription:
+    """One WebSocket client's filter and queue of serialized messages."""
+
+    valve_id: str | None
+    site: str | None
+    queue: asyncio.Queue[str]
+    dropped: asyncio.Event = field(default_factory=asyncio.Event)
+
+    def matches(self, event: PrognosisEvent) -> bool:
+        return ((self.valve_id is None or event.valve_id == self.valve_id)
+                and (self.site is None or event.site == self.site))
+
+
+class EventHub:
+    """Subscribers of one API process and the database source that feeds them (see sources.py).
+
+    Every method runs on the event loop that serves the WebSockets.
+    """
+
+    def __init__(self, db: Database, *, queue_size: int | None = None) -> None:
+        self.db = db
+        self.queue_size = queue_size or QUEUE_SIZE
+        self.dropped_clients = 0
+        self.delivered = 0
+        self._subscriptions: set[Subscription] = set()
+        self._source = None
+
+    async def start(self) -> None:
+        from app.events.sources import start_source
+
+        self._source = await start_source(self.db, self)
+
+    async def stop(self) -> None:
+        if self._source is not None:
+            await self._source.stop()
+            self._source = None
+        for sub in list(self._subscriptions):
+            sub.dropped.set()
+        self._subscriptions.clear()
+
+    @property
+    def subscribers(self) -> int:
+        return len(self._subscriptions)
+
+    def subscribe(self, *, valve_id: str | None = None, site: str | None = None) -> Subscription:
+        sub = Subscription(valve_id=valve_id, site=site, queue=asyncio.Queue(self.queue_size))
+        self._subscriptions.add(sub)
+        return sub
+
+    def unsubscribe(self, sub: Subscription) -> None:
+        self._subscriptions.discard(sub)
+
+    def dispatch(self, event: PrognosisEvent) -> None:
+        """Queue ``event`` for every matching subscriber; drop those that are full."""
+        if event.prognosis is None:
+            return
+        message: str | None = None
+        for sub in list(self._subscriptions):
+            if not sub.matches(event):
+                continue
+            if message is None:
+                message = event.message()  # serialized once, shared by every client
+            try:
+                sub.queue.put_nowait(message)
+                self.delivered += 1
+            except asyncio.QueueFull:
+                self._subscriptions.discard(sub)
+                self.dropped_clients += 1
+                sub.dropped.set()
+                log.warning("dropped a WebSocket client %d messages behind (filter valve_id=%s site=%s)",
+                            sub.queue.qsize(), sub.valve_id, sub.site)

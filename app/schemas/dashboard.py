@@ -1,0 +1,38 @@
+"""Responses of the dashboard's read endpoints (app/api/routes/dashboard_data.py)."""
+
+from __future__ import annotations
+
+from pydantic import BaseModel
+
+from app.schemas.prognosis import Prognosis
+
+
+class FleetItem(BaseModel):
+    valve_id: str
+    model_id: str
+    label: str | None
+    site: str | None
+    last_t: float | None
+    prognosis: Prognosis | None
+
+
+class FleetPrognoses(BaseModel):
+    items: list[FleetItem]
+    total: int
+    limit: int
+    offset: int
+
+
+class RecentSamples(BaseModel):
+    valve_id: str
+    seconds: float
+    t: list[float]
+    command_ma: list[float]
+    command_deg: list[float]
+    position_deg: list[float]
+
+
+class SessionInfo(BaseModel):
+    auth_required: bool
+    role: str | None
+    can_read: bool

@@ -1,0 +1,38 @@
+"""What the dashboard reads beyond the REST basics: every valve's full latest prognosis in one
+request, and the recent position trace of one valve against its command."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from prognostics.valve import DEG_PER_RAD, command_to_setpoint_rad
+
+from app.db import Database
+from app.errors import NotFound
+from app.repositories import samples as samples_repo
+from app.repositories import valves as valves_repo
+
+
+def fleet_prognoses(db: Database, *, site: str | None, limit: int, offset: int) -> dict[str, Any]:
+    """Valves with their full latest prognosis (null before the first batch), lowest RUL p50 first."""
+    with db.read() as session:
+        rows, total = valves_repo.list_page(session, site=site, sort="rul", limit=limit, offset=offset)
+        items = [{"valve_id": v.valve_id, "model_id": v.model_id, "label": v.label, "site": v.site,
+                  "last_t": v.last_t, "prognosis": v.prognosis} for v in rows]
+    return {"items": items, "total": total, "limit": limit, "offset": offset}
+
+
+def recent_samples(db: Database, *, valve_id: str, seconds: float) -> dict[str, Any]:
+    """The last ``seconds`` of telemetry (telemetry clock, ending at the last accepted sample)."""
+    with db.read() as session:
+        valve = valves_repo.get(session, valve_id)
+        if valve is None:
+            raise NotFound(f"valve {valve_id!r} is not registered", loc=("path", "valve_id"))
+        if valve.last_t is None:
+            t = command = position = np.empty(0)
+        else:
+            t, command, position = samples_repo.recent(session, valve_id, since_t=valve.last_t - seconds)
+    command_deg = command_to_setpoint_rad(command) * DEG_PER_RAD  # eq. 12
+    return {"valve_id": valve_id, "seconds": seconds, "t": t.tolist(), "command_ma": command.tolist(),
+            "command_deg": np.asarray(command_deg).tolist(), "position_deg": position.tolist()}
