@@ -45,10 +45,12 @@ class EventHub:
         self.delivered = 0
         self._subscriptions: set[Subscription] = set()
         self._source = None
+        self.loop: asyncio.AbstractEventLoop | None = None  # the loop every method runs on
 
     async def start(self) -> None:
         from app.events.sources import start_source
 
+        self.loop = asyncio.get_running_loop()
         self._source = await start_source(self.db, self)
 
     async def stop(self) -> None:

@@ -21,7 +21,8 @@ class PrognosisEvent:
     last_t: float | None
     prognosis: dict[str, Any] | None
 
-    def notify_payload(self, limit: int = NOTIFY_PAYLOAD_LIMIT) -> str:
+    def notify_payload(self, limit: int | None = None) -> str:
+        limit = NOTIFY_PAYLOAD_LIMIT if limit is None else limit
         full = orjson.dumps({"v": self.valve_id, "s": self.site, "t": self.last_t, "p": self.prognosis})
         if len(full) <= limit:
             return full.decode()
