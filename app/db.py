@@ -7,6 +7,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 
+import orjson
 from sqlalchemy import Engine, MetaData, create_engine, event
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import DeclarativeBase, Session, sessionmaker
@@ -38,16 +39,23 @@ def is_sqlite(engine: Engine) -> bool:
     return engine.dialect.name == "sqlite"
 
 
+def _json_dumps(value) -> str:
+    # orjson: several times faster than the standard library on prognosis documents
+    return orjson.dumps(value, option=orjson.OPT_SERIALIZE_NUMPY).decode()
+
+
 def make_engine(url: str, *, sqlite_busy_timeout_ms: int = 30_000, echo: bool = False,
                 poolclass=None) -> Engine:
     url = normalize_url(url)
-    extra = {} if poolclass is None else {"poolclass": poolclass}
+    extra = {"json_serializer": _json_dumps, "json_deserializer": orjson.loads}
+    if poolclass is not None:
+        extra["poolclass"] = poolclass
     if make_url(url).get_backend_name() == "sqlite":
         engine = create_engine(url, echo=echo, connect_args={"check_same_thread": False}, **extra)
         _configure_sqlite(engine, sqlite_busy_timeout_ms)
         return engine
     if poolclass is None:
-        extra = {"pool_size": 10, "max_overflow": 20}
+        extra.update(pool_size=10, max_overflow=20)
     return create_engine(url, echo=echo, pool_pre_ping=True, **extra)
 
 

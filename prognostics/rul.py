@@ -315,7 +315,7 @@ def rul_distribution(params: ValveParams, surrogate: SurrogateFit | None, mean_b
     return RulDistribution(
         rul_full_motion_s=full,
         rul_s=corrected,
-        eol_usage_s=Summary(*(usage_time_s + v for v in stats[1])),  # eq. 21
+        eol_usage_s=Summary(*(float(usage_time_s + v) for v in stats[1])),  # eq. 21
         unbounded_fraction=unbounded / m,
         in_domain_fraction=inside / m if surrogate is not None else 0.0,
         steady_speed_mean=speed_mean,

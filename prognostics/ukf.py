@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, fields
+from functools import lru_cache
 
 import numpy as np
 from numba import njit
@@ -87,9 +88,13 @@ class FilterTuning:
 
     def weights(self) -> tuple[float, np.ndarray, np.ndarray]:
         """(lambda, Wm, Wc) of the scaled sigma points, shapes (), (2n+1,), (2n+1,)."""
-        return merwe_weights(N_STATE, self.sigma_alpha, self.sigma_beta, self.sigma_kappa)
+        return _cached_weights(self.sigma_alpha, self.sigma_beta, self.sigma_kappa)
 
     def tuning_vector(self, measurement_var_deg2: float) -> np.ndarray:
+        """Packed float64 vector for the compiled loop (read-only, cached per tuning)."""
+        return _cached_tuning_vector(self, measurement_var_deg2)
+
+    def _build_tuning_vector(self, measurement_var_deg2: float) -> np.ndarray:
         v = np.empty(TUNING_VECTOR_SIZE)
         v[T_Q_THETA] = self.process_noise_position
         v[T_Q_OMEGA] = self.process_noise_speed
@@ -107,6 +112,21 @@ class FilterTuning:
 
     def as_dict(self) -> dict[str, float]:
         return asdict(self)
+
+
+@lru_cache(maxsize=256)
+def _cached_weights(alpha: float, beta: float, kappa: float) -> tuple[float, np.ndarray, np.ndarray]:
+    lam, wm, wc = merwe_weights(N_STATE, alpha, beta, kappa)
+    wm.setflags(write=False)
+    wc.setflags(write=False)
+    return lam, wm, wc
+
+
+@lru_cache(maxsize=256)
+def _cached_tuning_vector(tuning: "FilterTuning", measurement_var_deg2: float) -> np.ndarray:
+    v = tuning._build_tuning_vector(measurement_var_deg2)
+    v.setflags(write=False)
+    return v
 
 
 def merwe_weights(n: int, alpha: float, beta: float, kappa: float) -> tuple[float, np.ndarray, np.ndarray]:

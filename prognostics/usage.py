@@ -17,7 +17,8 @@ from scipy import special
 # Until blocks are available, one independent observation of "moving or not" per this many
 # seconds of usage is assumed (a few strokes).
 PRIOR_CORRELATION_S = 60.0
-_PPF_GRID = np.concatenate([[1e-6], np.linspace(0.0, 1.0, 129)[1:-1], [1 - 1e-6]])
+# probabilities at evenly spaced normal scores: dense in the tails, where RUL percentiles look
+_PPF_GRID = special.ndtr(np.linspace(-4.5, 4.5, 41))
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,7 +58,7 @@ class FractionEstimate:
         return special.betaincinv(self.a, self.b, u)
 
     def quantile_grid(self) -> tuple[np.ndarray, np.ndarray]:
-        """(probabilities, quantiles) at 129 points, to interpolate for many draws at once."""
+        """(probabilities, quantiles) at 41 points, to interpolate for many draws at once."""
         return _PPF_GRID, special.betaincinv(self.a, self.b, _PPF_GRID)
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, fields
+from functools import lru_cache
 
 import numpy as np
 from numba import njit
@@ -104,12 +105,19 @@ class ValveParams:
         return self.inertia / (self.friction + self.motor_constant**2 / self.resistance)
 
     def model_vector(self) -> np.ndarray:
-        """Packed float64 vector for the compiled kernels, shape (6,)."""
-        return np.array([self.inertia, self.motor_constant, self.resistance, self.friction,
-                         self.supply_voltage, self.deadband], dtype=np.float64)
+        """Packed float64 vector for the compiled kernels, shape (6,) (read-only, cached)."""
+        return _model_vector(self)
 
     def as_dict(self) -> dict[str, float]:
         return asdict(self)
+
+
+@lru_cache(maxsize=1024)
+def _model_vector(p: ValveParams) -> np.ndarray:
+    v = np.array([p.inertia, p.motor_constant, p.resistance, p.friction, p.supply_voltage, p.deadband],
+                 dtype=np.float64)
+    v.setflags(write=False)
+    return v
 
 
 def command_to_setpoint_rad(command_ma: np.ndarray | float):

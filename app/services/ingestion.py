@@ -9,6 +9,8 @@ StaleBatch, 409). Any failure rolls the whole request back, so a fleet request i
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -46,6 +48,17 @@ def unpack(blob: bytes) -> np.ndarray:
     return np.frombuffer(blob, dtype="<f8")
 
 
+_POOL = ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1), thread_name_prefix="ingest")
+_PARALLEL_MIN_VALVES = 4
+
+
+def _map_valves(fn, valve_ids: list[str]) -> dict[str, Any]:
+    """``fn`` over valves, on all cores when there are enough valves to pay for the hand-off."""
+    if len(valve_ids) < _PARALLEL_MIN_VALVES:
+        return {vid: fn(vid) for vid in valve_ids}
+    return dict(zip(valve_ids, _POOL.map(fn, valve_ids)))
+
+
 def ingest_batches(db: Database, batches: list[TelemetryBatch], *,
                    valve_loc: tuple[str | int, ...] | None = None) -> list[dict[str, Any]]:
     """Apply ``batches`` (in request order) -> one result per batch:
@@ -70,48 +83,79 @@ def ingest_batches(db: Database, batches: list[TelemetryBatch], *,
             for vid, v in valves.items()
         }
         now = utcnow()
+        # 1. decide, in request order, what each batch is: a duplicate or the next batch of its
+        #    valve (a stale one rejects the request before any work is done)
+        plan: list[tuple[TelemetryBatch, bool]] = []
+        last_t = {vid: st.last_t for vid, st in states.items()}
+        for b in batches:
+            key = (b.valve_id, b.batch_id)
+            if b.batch_id is not None and key in seen:
+                plan.append((b, True))
+                continue
+            prev = last_t[b.valve_id]
+            if prev is not None and not b.t_s[0] > prev:
+                raise StaleBatch(
+                    f"t[0] = {float(b.t_s[0])!r} is not after the last accepted sample of valve "
+                    f"{b.valve_id!r}, t = {prev!r}; batches must arrive in time order",
+                    loc=(*b.loc, "t", 0))
+            last_t[b.valve_id] = float(b.t_s[-1])
+            if b.batch_id is not None:
+                seen.add(key)
+            plan.append((b, False))
+        # 2. filter and predict: each valve's batches in order, valves in parallel (the compiled
+        #    kernels release the GIL)
+        chains: dict[str, list[TelemetryBatch]] = {}
+        for b, duplicate in plan:
+            if not duplicate:
+                chains.setdefault(b.valve_id, []).append(b)
+
+        def run_chain(valve_id: str) -> list[tuple[ValveEstimate, dict[str, Any]]]:
+            state = states[valve_id]
+            model = models[state.valve.model_id]
+            params, tuning = model_objects.physics(model.model_id, model.version, model.params, model.tuning)
+            fit_row = serving.get(model.model_id)
+            fit = model_objects.surrogate(fit_row.id, fit_row.fit) if fit_row is not None else None
+            estimate = state.estimate or initial_estimate(params, tuning)
+            out = []
+            for b in chains[valve_id]:
+                try:
+                    estimate = ingest(params, tuning, estimate, b.t_s, b.command_ma, b.position_deg).estimate
+                except PrognosticsError as exc:
+                    raise InvalidInput(f"telemetry rejected by the filter: {exc}", loc=b.loc) from exc
+                prognosis = json_safe({
+                    "valve_id": valve_id, "model_version": model.version,
+                    "surrogate_version": fit_row.model_version if fit_row is not None else None,
+                    **predict(params, tuning, fit, estimate).as_dict(),
+                })
+                out.append((estimate, prognosis))
+            return out
+
+        computed = _map_valves(run_chain, list(chains))
+        # 3. rows and results in request order
         results: list[dict[str, Any]] = []
         batch_rows: list[dict[str, Any]] = []
         snapshot_rows: list[dict[str, Any]] = []
-        for b in batches:
+        position = {vid: 0 for vid in chains}
+        for b, duplicate in plan:
             state = states[b.valve_id]
-            key = (b.valve_id, b.batch_id)
-            if b.batch_id is not None and key in seen:
+            if duplicate:
                 results.append({"valve_id": b.valve_id, "batch_id": b.batch_id, "accepted": 0,
                                 "duplicate": True, "prognosis": state.prognosis})
                 continue
-            if state.last_t is not None and not b.t_s[0] > state.last_t:
-                raise StaleBatch(
-                    f"t[0] = {float(b.t_s[0])!r} is not after the last accepted sample of valve "
-                    f"{b.valve_id!r}, t = {state.last_t!r}; batches must arrive in time order",
-                    loc=(*b.loc, "t", 0))
-            model = models[state.valve.model_id]
-            params, tuning = model_objects.physics(model.model_id, model.version, model.params, model.tuning)
-            estimate = state.estimate or initial_estimate(params, tuning)
-            try:
-                result = ingest(params, tuning, estimate, b.t_s, b.command_ma, b.position_deg)
-            except PrognosticsError as exc:
-                raise InvalidInput(f"telemetry rejected by the filter: {exc}", loc=b.loc) from exc
-            fit_row = serving.get(model.model_id)
-            fit = model_objects.surrogate(fit_row.id, fit_row.fit) if fit_row is not None else None
-            prognosis = json_safe({
-                "valve_id": b.valve_id, "model_version": model.version,
-                "surrogate_version": fit_row.model_version if fit_row is not None else None,
-                **predict(params, tuning, fit, result.estimate).as_dict(),
-            })
-            state.estimate, state.last_t, state.prognosis = result.estimate, float(b.t_s[-1]), prognosis
+            estimate, prognosis = computed[b.valve_id][position[b.valve_id]]
+            position[b.valve_id] += 1
+            model_version = prognosis["model_version"]
+            state.estimate, state.last_t, state.prognosis = estimate, float(b.t_s[-1]), prognosis
             state.changed = True
-            if b.batch_id is not None:
-                seen.add(key)
             batch_rows.append({
                 "valve_id": b.valve_id, "batch_id": b.batch_id, "t0": float(b.t_s[0]),
                 "t1": float(b.t_s[-1]), "n": b.n, "t_s": pack(b.t_s), "command_ma": pack(b.command_ma),
-                "position_deg": pack(b.position_deg), "model_version": model.version, "received_at": now,
+                "position_deg": pack(b.position_deg), "model_version": model_version, "received_at": now,
             })
             snapshot_rows.append({
                 "valve_id": b.valve_id, "last_t": float(b.t_s[-1]),
-                "usage_time_s": float(result.estimate.usage_time_s),
-                "samples": int(result.estimate.samples), "model_version": model.version,
+                "usage_time_s": float(estimate.usage_time_s),
+                "samples": int(estimate.samples), "model_version": model_version,
                 "rul_p50_s": (prognosis.get("rul_s") or {}).get("p50"), "prognosis": prognosis,
                 "created_at": now,
             })
