@@ -1,6 +1,6 @@
 // The fleet page: one row per valve, most urgent first, updated live from /api/v1/ws.
 
-import { age, el, hours, num, pct, STALE_AFTER_S, STATUS_LABEL } from "./format.js";
+import { age, el, fixedHours, hours, num, pct, STALE_AFTER_S, STATUS_LABEL } from "./format.js";
 import { api, liveStream, setLiveState, showSignOut, signIn, takeTokenFromAddress } from "./session.js";
 
 const STATUS_RANK = { end_of_life: 0, tracking: 1, converging: 2, no_data: 3 };
@@ -69,9 +69,9 @@ function row(item) {
                                                        title: item.label ?? "" }, item.valve_id)),
     el("td", { dataset: { col: "site" } }, item.site ?? "–"),
     el("td", { dataset: { col: "status" } }, el("span", { class: `badge ${status}` }, STATUS_LABEL[status] ?? status)),
-    el("td", { class: "num strong", dataset: { col: "rul" } }, num(hours(rulP50(item)))),
+    el("td", { class: "num strong", dataset: { col: "rul" } }, fixedHours(rulP50(item))),
     el("td", { class: "num", dataset: { col: "band" } },
-       p ? `${num(hours(finite(p.rul_s?.p05)))} – ${num(hours(finite(p.rul_s?.p95)))}` : "–"),
+       p ? `${fixedHours(finite(p.rul_s?.p05))} – ${fixedHours(finite(p.rul_s?.p95))}` : "–"),
     el("td", { class: "num", dataset: { col: "moving" } }, pct(p?.moving_fraction?.mean)),
     strokeCell(p),
     el("td", { class: `num${stale ? " stale" : ""}`, dataset: { col: "age" } }, age(seconds)),

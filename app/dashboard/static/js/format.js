@@ -13,6 +13,13 @@ export function num(value, digits = 2) {
 }
 
 export const hours = (seconds) => (seconds === null || seconds === undefined ? null : seconds / HOUR_S);
+
+/** Usage hours in fixed notation (a RUL of 7 s reads 0.00 h, not 1.9e-3). */
+export function fixedHours(seconds) {
+  const h = hours(seconds);
+  if (h === null || !Number.isFinite(h)) return "–";
+  return h.toFixed(h < 10 ? 2 : h < 100 ? 1 : 0);
+}
 export const pct = (fraction) => (Number.isFinite(fraction) ? `${Math.round(fraction * 100)}%` : "–");
 
 export function age(seconds) {

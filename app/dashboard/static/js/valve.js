@@ -1,7 +1,7 @@
 // One valve: b, w_b, RUL and f_m over usage time with their spread, the recent position trace
 // against the command, a usage-range selection and a CSV export; appended to live.
 
-import { age, el, hours, num, pct, STALE_AFTER_S, STATUS_LABEL } from "./format.js";
+import { age, el, fixedHours, hours, num, pct, STALE_AFTER_S, STATUS_LABEL } from "./format.js";
 import { api, liveStream, setLiveState, showSignOut, signIn, takeTokenFromAddress } from "./session.js";
 
 const valveId = decodeURIComponent(window.location.pathname.replace(/\/+$/, "").split("/").pop());
@@ -116,9 +116,9 @@ function summary() {
     el("div", { class: "fact" }, el("span", {}, valve?.label ?? ""),
        el("strong", {}, el("span", { class: `badge ${status}`, dataset: { col: "status" } }, STATUS_LABEL[status] ?? status))),
     fact("site", valve?.site ?? "–"),
-    fact("RUL p50 (usage h)", num(hours(finite(rul.p50)))),
-    fact("p05–p95 (h)", `${num(hours(finite(rul.p05)))} – ${num(hours(finite(rul.p95)))}`),
-    fact("usage (h)", num(hours(p?.usage_time_s))),
+    fact("RUL p50 (usage h)", fixedHours(finite(rul.p50))),
+    fact("p05–p95 (h)", `${fixedHours(finite(rul.p05))} – ${fixedHours(finite(rul.p95))}`),
+    fact("usage (h)", fixedHours(p?.usage_time_s)),
     fact("moving", pct(p?.moving_fraction?.mean)),
     fact("90° stroke / limit", p && Number.isFinite(p.stroke_time_s)
       ? `${num(p.stroke_time_s)} / ${num(p.max_stroke_time_s)} s` : "–"),
