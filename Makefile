@@ -22,5 +22,8 @@ demo: $(STAMP)
 evaluate: $(STAMP)
 	$(VENV)/bin/valve-health evaluate --json --plots docs/plots
 
+bench: $(STAMP)
+	$(PY) -m bench
+
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis

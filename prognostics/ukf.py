@@ -217,17 +217,21 @@ def repair_covariance(p):
 
 @njit(cache=True, fastmath=FASTMATH)
 def sigma_points(x, p, lam, out, work):
-    """Scaled sigma points of N(x, p) into ``out`` (2n+1, n); False if p is not PD."""
+    """Scaled sigma points of N(x, p) into ``out`` (2n+1, n); False if p is not PD.
+
+    The columns of sqrt(n + lambda) * chol(p) are the offsets (work (n, n) holds chol(p)).
+    """
     n = x.shape[0]
-    scaled = (n + lam) * p
-    if not cholesky_lower(scaled, work):
+    if not cholesky_lower(p, work):
         return False
+    scale = math.sqrt(n + lam)
     for j in range(n):
         out[0, j] = x[j]
     for k in range(n):
         for j in range(n):
-            out[k + 1, j] = x[j] + work[j, k]
-            out[n + k + 1, j] = x[j] - work[j, k]
+            d = scale * work[j, k]
+            out[k + 1, j] = x[j] + d
+            out[n + k + 1, j] = x[j] - d
     return True
 
 
@@ -236,7 +240,10 @@ def unscented_update(x, p, q, sig_f, z_deg, r_var, wm, wc, pxz):
     """Prior from propagated sigma points ``sig_f`` (2n+1, n), then the update with the
     position measurement z_deg (eq. 15: y = theta in degrees), in place on x (n,), p (n, n).
 
-    The update reuses the propagated points (filterpy 1.4.5's behaviour); pxz (n,) is scratch.
+    The update reuses the propagated points (filterpy 1.4.5's behaviour): the innovation
+    variance and cross covariance come from the points' spread, without Q. The measurement is
+    linear in theta, so both are read off the first row of the points' covariance. ``sig_f``
+    is overwritten with the deviations from the mean; pxz (n,) is scratch.
     """
     n = x.shape[0]
     m = sig_f.shape[0]
@@ -245,32 +252,25 @@ def unscented_update(x, p, q, sig_f, z_deg, r_var, wm, wc, pxz):
         for i in range(m):
             s += wm[i] * sig_f[i, j]
         x[j] = s
-    for a in range(n):
-        for b in range(n):
+    for i in range(m):
+        for j in range(n):
+            sig_f[i, j] -= x[j]
+    for a in range(n):  # the points' covariance, upper triangle, into p
+        for b in range(a, n):
             s = 0.0
             for i in range(m):
-                s += wc[i] * (sig_f[i, a] - x[a]) * (sig_f[i, b] - x[b])
-            p[a, b] = s + q[a, b]
-    zp = 0.0
-    for i in range(m):
-        zp += wm[i] * sig_f[i, 0] * 180.0 / math.pi
-    s_zz = r_var
-    pxz[:] = 0.0
-    for i in range(m):
-        dz = sig_f[i, 0] * 180.0 / math.pi - zp
-        s_zz += wc[i] * dz * dz
-        for a in range(n):
-            pxz[a] += wc[i] * (sig_f[i, a] - x[a]) * dz
-    innovation = z_deg - zp
+                s += wc[i] * sig_f[i, a] * sig_f[i, b]
+            p[a, b] = s
+    c = 180.0 / math.pi
+    s_zz = c * c * p[0, 0] + r_var
+    for a in range(n):
+        pxz[a] = c * p[0, a]
+    innovation = z_deg - c * x[0]
     for a in range(n):
         x[a] += pxz[a] / s_zz * innovation
     for a in range(n):
-        for b in range(n):
-            p[a, b] -= pxz[a] * pxz[b] / s_zz
-    # keep p exactly symmetric; rounding otherwise accumulates over 1e5+ steps
-    for a in range(n):
-        for b in range(a + 1, n):
-            v = 0.5 * (p[a, b] + p[b, a])
+        for b in range(a, n):
+            v = p[a, b] + q[a, b] - pxz[a] * pxz[b] / s_zz
             p[a, b] = v
             p[b, a] = v
 

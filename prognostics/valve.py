@@ -21,6 +21,10 @@ FULL_STROKE_RAD = math.pi / 2.0  # quarter-turn valve
 COMMAND_MIN_MA = 4.0
 COMMAND_SPAN_MA = 16.0
 
+# Kernels are compiled once and cached on disk (numba cache=True). numba's cache does not
+# follow calls across modules: after editing a kernel here, delete prognostics/__pycache__/*.nb*
+# or the filter (ukf.py) keeps the old code inlined.
+#
 # Floating-point relaxations for the compiled kernels: contraction and reassociation only.
 # NaN/inf semantics are kept ("nnan"/"ninf" would break the first-sample and gap checks).
 FASTMATH = {"contract", "reassoc", "arcp", "nsz"}
@@ -133,7 +137,7 @@ def setpoint_to_command_ma(setpoint_rad: np.ndarray | float):
 # -- compiled kernels ----------------------------------------------------------------------------
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, inline="always")
 def drive_voltage(theta: float, theta_d: float, deadband: float, supply_voltage: float) -> float:
     """Positioner output voltage (eqs. 13-14)."""
     e = theta_d - theta
@@ -150,7 +154,12 @@ def _segment(theta, omega, w_inf, tau, h):
 
     Returns (theta, omega, integral of omega^2 over h).
     """
-    one_e = -math.expm1(-h / tau)
+    return _segment_e(theta, omega, w_inf, tau, h, -math.expm1(-h / tau))
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _segment_e(theta, omega, w_inf, tau, h, one_e):
+    """``_segment`` with 1 - exp(-h/tau) given (shared by every substep of a sample)."""
     e = 1.0 - one_e
     d = omega - w_inf
     theta_new = theta + w_inf * h + d * tau * one_e
@@ -208,6 +217,13 @@ def _crossing_time(theta0, omega0, w_inf, tau, boundary, h):
 
 @njit(cache=True, fastmath=FASTMATH)
 def advance(theta, omega, friction, resistance, theta_d, h, model):
+    """Advance positioner and motor over ``h`` seconds with the set-point held; see advance_e."""
+    tau = model[M_INERTIA] / (friction + model[M_MOTOR_CONSTANT] ** 2 / resistance)
+    return advance_e(theta, omega, friction, resistance, theta_d, h, model, -math.expm1(-h / tau))
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def advance_e(theta, omega, friction, resistance, theta_d, h, model, one_e_h):
     """Advance positioner and motor over ``h`` seconds with the set-point held.
 
     Each piece between positioner switchings is solved exactly (the motor is linear while
@@ -216,6 +232,7 @@ def advance(theta, omega, friction, resistance, theta_d, h, model):
 
     Returns (theta, omega, integral of omega^2, integral of Vm*(Vm - K*omega)) over h; the
     last is R times the electrical energy, the driver of resistance wear (eq. 17).
+    ``one_e_h`` is 1 - exp(-h/tau) for this friction and resistance.
     """
     inertia = model[M_INERTIA]
     k = model[M_MOTOR_CONSTANT]
@@ -229,9 +246,13 @@ def advance(theta, omega, friction, resistance, theta_d, h, model):
     remaining = h
     int_w2 = 0.0
     int_vi = 0.0
+    whole = True  # the first piece spans all of h: its exponential is given
     for _ in range(8):
         w_inf = k * vm / (resistance * c)
-        th1, om1, w2 = _segment(theta, omega, w_inf, tau, remaining)
+        if whole:
+            th1, om1, w2 = _segment_e(theta, omega, w_inf, tau, remaining, one_e_h)
+        else:
+            th1, om1, w2 = _segment(theta, omega, w_inf, tau, remaining)
         boundary = 0.0
         next_vm = vm
         crossed = False
@@ -258,6 +279,7 @@ def advance(theta, omega, friction, resistance, theta_d, h, model):
         omega = om_s
         remaining -= s
         vm = next_vm
+        whole = False
         if remaining <= 0.0:
             return theta, omega, int_w2, int_vi
     # Persistent chattering (not reached with a deadband wider than the coasting distance):
@@ -269,13 +291,14 @@ def advance(theta, omega, friction, resistance, theta_d, h, model):
     return th1, om1, int_w2, int_vi
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, inline="always")
 def lumped_transition(state, theta_d, dt, n_sub, model, out):
     """Lumped-damage model over one sample period: state [theta, omega, b, w_b] -> out.
 
     Resistance is held at its nominal value and b absorbs both wear modes; w_b is constant
     (it changes only through process noise in the filter). Friction grows by eq. 16,
-    integrated exactly for each substep: b <- b * exp(w_b * integral omega^2).
+    integrated exactly for each substep: b <- b * exp(w_b * integral omega^2); the motor's
+    time constant is taken at the friction of the sample's start (b changes by ~1e-5 a sample).
     """
     theta = state[0]
     omega = state[1]
@@ -283,8 +306,11 @@ def lumped_transition(state, theta_d, dt, n_sub, model, out):
     w = state[3]
     r = model[M_RESISTANCE]
     h = dt / n_sub
+    tau = model[M_INERTIA] / (b + model[M_MOTOR_CONSTANT] ** 2 / r)
+    one_e = -math.expm1(-h / tau)
+    b_motor = b
     for _ in range(n_sub):
-        theta, omega, int_w2, _ = advance(theta, omega, b, r, theta_d, h, model)
+        theta, omega, int_w2, _ = advance_e(theta, omega, b_motor, r, theta_d, h, model, one_e)
         g = w * int_w2
         # exp(g) - 1 by its series when tiny (the usual case: g ~ 1e-5 per sample)
         b = b * (1.0 + g * (1.0 + 0.5 * g * (1.0 + g / 3.0))) if abs(g) < 1e-4 else b * math.exp(g)
