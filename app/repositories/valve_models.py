@@ -72,6 +72,27 @@ def serving_surrogates(session: Session, model_ids: Iterable[str]) -> dict[str, 
     return {row.model_id: row for row in rows}
 
 
+def serving_surrogate_keys(session: Session, model_ids: Iterable[str]) -> dict[str, tuple[int, int]]:
+    """Per model, (surrogate id, model version) of the ready surrogate of the highest version;
+    the light form of ``serving_surrogates`` for the ingestion path (fits are cached by id)."""
+    ids = sorted(set(model_ids))
+    if not ids:
+        return {}
+    rows = session.execute(
+        select(Surrogate.model_id, Surrogate.id, Surrogate.model_version)
+        .where(Surrogate.model_id.in_(ids), Surrogate.status == "ready")
+    )
+    best: dict[str, tuple[int, int]] = {}
+    for model_id, sid, version in rows:
+        if model_id not in best or version > best[model_id][1]:
+            best[model_id] = (sid, version)
+    return best
+
+
+def surrogate_fit(session: Session, surrogate_id: int) -> dict[str, Any] | None:
+    return session.scalar(select(Surrogate.fit).where(Surrogate.id == surrogate_id))
+
+
 def set_surrogate_status(session: Session, surrogate_id: int, status: str, **fields: Any) -> None:
     session.execute(
         update(Surrogate).where(Surrogate.id == surrogate_id)

@@ -74,7 +74,9 @@ def ingest_batches(db: Database, batches: list[TelemetryBatch], *,
                 raise NotFound(f"valve {b.valve_id!r} is not registered; PUT /valves/{b.valve_id} first",
                                loc=valve_loc or (*b.loc, "valve_id"))
         models = models_repo.get_many(session, (v.model_id for v in valves.values()))
-        serving = models_repo.serving_surrogates(session, models)
+        serving = models_repo.serving_surrogate_keys(session, models)
+        fits = {mid: model_objects.surrogate_by_id(sid, lambda i: models_repo.surrogate_fit(session, i))
+                for mid, (sid, _) in serving.items()}
         seen = telemetry_repo.existing_batch_ids(
             session, ((b.valve_id, b.batch_id) for b in batches if b.batch_id is not None))
         states = {
@@ -113,8 +115,8 @@ def ingest_batches(db: Database, batches: list[TelemetryBatch], *,
             state = states[valve_id]
             model = models[state.valve.model_id]
             params, tuning = model_objects.physics(model.model_id, model.version, model.params, model.tuning)
-            fit_row = serving.get(model.model_id)
-            fit = model_objects.surrogate(fit_row.id, fit_row.fit) if fit_row is not None else None
+            fit = fits.get(model.model_id)
+            surrogate_version = serving[model.model_id][1] if fit is not None else None
             estimate = state.estimate or initial_estimate(params, tuning)
             out = []
             for b in chains[valve_id]:
@@ -124,7 +126,7 @@ def ingest_batches(db: Database, batches: list[TelemetryBatch], *,
                     raise InvalidInput(f"telemetry rejected by the filter: {exc}", loc=b.loc) from exc
                 prognosis = json_safe({
                     "valve_id": valve_id, "model_version": model.version,
-                    "surrogate_version": fit_row.model_version if fit_row is not None else None,
+                    "surrogate_version": surrogate_version,
                     **predict(params, tuning, fit, estimate).as_dict(),
                 })
                 out.append((estimate, prognosis))

@@ -22,10 +22,13 @@ def physics(model_id: str, version: int, params: dict[str, Any],
                    orjson.dumps(tuning, option=orjson.OPT_SORT_KEYS))
 
 
-@lru_cache(maxsize=4096)
-def _surrogate(surrogate_id: int, fit_json: bytes) -> SurrogateFit:
-    return SurrogateFit.from_dict(orjson.loads(fit_json))
+_FITS: dict[int, SurrogateFit] = {}
 
 
-def surrogate(surrogate_id: int, fit: dict[str, Any]) -> SurrogateFit:
-    return _surrogate(surrogate_id, orjson.dumps(fit, option=orjson.OPT_SORT_KEYS))
+def surrogate_by_id(surrogate_id: int, load) -> SurrogateFit:
+    """The fit of a ready surrogate row; ``load(id)`` reads its JSON on the first use only
+    (a ready row's fit never changes)."""
+    fit = _FITS.get(surrogate_id)
+    if fit is None:
+        fit = _FITS[surrogate_id] = SurrogateFit.from_dict(load(surrogate_id))
+    return fit
