@@ -226,15 +226,19 @@ def _interp(x, xp, fp):
 
 @njit(cache=True, nogil=True, fastmath=FASTMATH)
 def _summary(x, levels, out):
-    """Mean then linear-interpolated percentiles at ``levels`` of x (sorted in place)."""
-    x.sort()
-    out[0] = x.mean()
+    """Mean then linear-interpolated percentiles at ``levels`` of x (numpy's default method)."""
     n = x.shape[0]
+    out[0] = x.mean()
+    ks = np.empty(2 * levels.shape[0], dtype=np.int64)
+    for j in range(levels.shape[0]):
+        lo = int(math.floor(levels[j] * (n - 1)))
+        ks[2 * j] = lo
+        ks[2 * j + 1] = min(lo + 1, n - 1)
+    y = np.partition(x, ks)  # order statistics only: O(n), not a full sort
     for j in range(levels.shape[0]):
         pos = levels[j] * (n - 1)
-        lo = int(math.floor(pos))
-        hi = min(lo + 1, n - 1)
-        out[j + 1] = x[lo] + (pos - lo) * (x[hi] - x[lo])
+        lo = ks[2 * j]
+        out[j + 1] = y[lo] + (pos - lo) * (y[ks[2 * j + 1]] - y[lo])
 
 
 @njit(cache=True, nogil=True, fastmath=FASTMATH)
