@@ -30,6 +30,9 @@ def cmd_serve(args: argparse.Namespace) -> int:
         print(f"valve-health serve: {exc}", file=sys.stderr)
         return 2
     upgrade(settings.database_url)
+    from prognostics.warmup import warm_up
+
+    logging.getLogger("valve_health").info("compiled kernels ready in %.1f s", warm_up())
     app = create_app(settings, start_worker=not args.no_worker)
     uvicorn.run(app, host=settings.host, port=settings.port, log_level=args.log_level)
     return 0

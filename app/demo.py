@@ -145,6 +145,12 @@ def run_demo(*, valves: int = 12, speed: float = 200.0, port: int = 8000,
         Path(f"{path}{suffix}").unlink(missing_ok=True)
     settings = Settings(database_url=f"sqlite:///{path}", host="127.0.0.1", port=port, api_keys="")
     upgrade(settings.database_url)
+    from prognostics.warmup import warm_up
+
+    print("valve-health demo: loading the compiled kernels (the first run after installing compiles "
+          "them, about half a minute)")
+    sys.stdout.flush()
+    warm_up()
     server, thread = _start_server(create_app(settings, start_worker=True), port)
     base = f"http://127.0.0.1:{port}"
     print(f"valve-health demo: serving on {base} (database {path})")
