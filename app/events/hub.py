@@ -26,6 +26,8 @@ class Subscription:
     site: str | None
     queue: asyncio.Queue[str]
     dropped: asyncio.Event = field(default_factory=asyncio.Event)
+    # why the server ends the stream: RFC 6455 code and reason
+    close: tuple[int, str] = (1013, "client too slow")
 
     def matches(self, event: PrognosisEvent) -> bool:
         return ((self.valve_id is None or event.valve_id == self.valve_id)
@@ -58,6 +60,7 @@ class EventHub:
             await self._source.stop()
             self._source = None
         for sub in list(self._subscriptions):
+            sub.close = (1012, "server restarting")
             sub.dropped.set()
         self._subscriptions.clear()
 

@@ -18,9 +18,7 @@ from app.settings import Settings
 
 router = APIRouter(tags=["live"])
 
-CLOSE_TIMEOUT_S = 1.0
-# RFC 6455 close codes: 1008 policy violation (refused), 1013 try again later (fell behind)
-CLOSE_TOO_SLOW = 1013
+CLOSE_TIMEOUT_S = 1.0  # closing a stuck client's socket gives up after this
 
 
 def _refusal(settings: Settings, token: str | None) -> tuple[int, str] | None:
@@ -66,7 +64,7 @@ async def prognosis_stream(
 ) -> None:
     """Pushes ``{"type": "prognosis", "valve_id", "site", "prognosis"}`` after every accepted
     batch (after a first ``{"type": "hello"}``). A client that falls ``QUEUE_SIZE`` messages
-    behind is closed with code 1013."""
+    behind is closed with code 1013 (try again later), all clients at shutdown with 1012."""
     refusal = _refusal(websocket.app.state.settings, token)
     if refusal is not None:
         await _deny(websocket, *refusal)
@@ -84,8 +82,7 @@ async def prognosis_stream(
         if sub.dropped.is_set():
             tasks[0].cancel()
             with contextlib.suppress(Exception, asyncio.TimeoutError):
-                await asyncio.wait_for(websocket.close(code=CLOSE_TOO_SLOW, reason="client too slow"),
-                                       CLOSE_TIMEOUT_S)
+                await asyncio.wait_for(websocket.close(*sub.close), CLOSE_TIMEOUT_S)
     except Exception:  # the client vanished, possibly mid-message: nothing left to tell it
         pass
     finally:
