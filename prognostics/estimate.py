@@ -172,20 +172,29 @@ class Prognosis:
     trend_slope: float
 
     def as_dict(self) -> dict:
+        """A JSON-ready dict: plain floats, non-finite numbers as None."""
         mf = self.moving_fraction
         return {
-            "samples": self.samples, "usage_time_s": self.usage_time_s, "last_t": self.last_t,
-            "friction": {"mean": self.friction_mean, "std": self.friction_std},
-            "wear_rate": {"mean": self.wear_rate_mean, "std": self.wear_rate_std},
-            "moving_fraction": {"mean": mf.mean, "p05": mf.p05, "p95": mf.p95},
-            "steady_speed": {"mean": self.steady_speed_mean, "std": self.steady_speed_std},
-            "stroke_time_s": self.stroke_time_s, "max_stroke_time_s": self.max_stroke_time_s,
-            "rul_s": self.rul_s.as_dict(), "rul_full_motion_s": self.rul_full_motion_s.as_dict(),
-            "eol_usage_s": self.eol_usage_s.as_dict(), "converged": self.converged,
-            "converged_usage_s": self.converged_usage_s, "status": self.status,
-            "in_domain": self.in_domain, "unbounded_fraction": self.unbounded_fraction,
-            "wear_trend_slope": self.trend_slope,
+            "samples": self.samples, "usage_time_s": _finite(self.usage_time_s), "last_t": _finite(self.last_t),
+            "friction": {"mean": _finite(self.friction_mean), "std": _finite(self.friction_std)},
+            "wear_rate": {"mean": _finite(self.wear_rate_mean), "std": _finite(self.wear_rate_std)},
+            "moving_fraction": {"mean": _finite(mf.mean), "p05": _finite(mf.p05), "p95": _finite(mf.p95)},
+            "steady_speed": {"mean": _finite(self.steady_speed_mean), "std": _finite(self.steady_speed_std)},
+            "stroke_time_s": _finite(self.stroke_time_s), "max_stroke_time_s": _finite(self.max_stroke_time_s),
+            "rul_s": _finite_summary(self.rul_s), "rul_full_motion_s": _finite_summary(self.rul_full_motion_s),
+            "eol_usage_s": _finite_summary(self.eol_usage_s), "converged": self.converged,
+            "converged_usage_s": _finite(self.converged_usage_s), "status": self.status,
+            "in_domain": self.in_domain, "unbounded_fraction": _finite(self.unbounded_fraction),
+            "wear_trend_slope": _finite(self.trend_slope),
         }
+
+
+def _finite(v: float | None) -> float | None:
+    return None if v is None or not math.isfinite(v) else float(v)
+
+
+def _finite_summary(s: Summary) -> dict[str, float | None]:
+    return {k: _finite(v) for k, v in s.as_dict().items()}
 
 
 def _set_variance(cov: np.ndarray, i: int, var: float) -> None:

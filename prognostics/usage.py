@@ -18,7 +18,7 @@ from scipy import special
 # seconds of usage is assumed (a few strokes).
 PRIOR_CORRELATION_S = 60.0
 # probabilities at evenly spaced normal scores: dense in the tails, where RUL percentiles look
-_PPF_GRID = special.ndtr(np.linspace(-4.5, 4.5, 41))
+_PPF_GRID = special.ndtr(np.linspace(-4.5, 4.5, 19))
 
 
 @dataclass(frozen=True, slots=True)
@@ -58,7 +58,7 @@ class FractionEstimate:
         return special.betaincinv(self.a, self.b, u)
 
     def quantile_grid(self) -> tuple[np.ndarray, np.ndarray]:
-        """(probabilities, quantiles) at 41 points, to interpolate for many draws at once."""
+        """(probabilities, quantiles) at 19 points, to interpolate for many draws at once."""
         return _PPF_GRID, special.betaincinv(self.a, self.b, _PPF_GRID)
 
 

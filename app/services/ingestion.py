@@ -124,11 +124,11 @@ def ingest_batches(db: Database, batches: list[TelemetryBatch], *,
                     estimate = ingest(params, tuning, estimate, b.t_s, b.command_ma, b.position_deg).estimate
                 except PrognosticsError as exc:
                     raise InvalidInput(f"telemetry rejected by the filter: {exc}", loc=b.loc) from exc
-                prognosis = json_safe({
+                prognosis = {
                     "valve_id": valve_id, "model_version": model.version,
                     "surrogate_version": surrogate_version,
-                    **predict(params, tuning, fit, estimate).as_dict(),
-                })
+                    **predict(params, tuning, fit, estimate).as_dict(),  # JSON-ready
+                }
                 out.append((estimate, prognosis))
             return out
 
