@@ -9,8 +9,6 @@ StaleBatch, 409). Any failure rolls the whole request back, so a fleet request i
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -46,17 +44,6 @@ def pack(array: np.ndarray) -> bytes:
 
 def unpack(blob: bytes) -> np.ndarray:
     return np.frombuffer(blob, dtype="<f8")
-
-
-_POOL = ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1), thread_name_prefix="ingest")
-_PARALLEL_MIN_VALVES = 4
-
-
-def _map_valves(fn, valve_ids: list[str]) -> dict[str, Any]:
-    """``fn`` over valves, on all cores when there are enough valves to pay for the hand-off."""
-    if len(valve_ids) < _PARALLEL_MIN_VALVES:
-        return {vid: fn(vid) for vid in valve_ids}
-    return dict(zip(valve_ids, _POOL.map(fn, valve_ids)))
 
 
 def ingest_batches(db: Database, batches: list[TelemetryBatch], *,
@@ -104,8 +91,8 @@ def ingest_batches(db: Database, batches: list[TelemetryBatch], *,
             if b.batch_id is not None:
                 seen.add(key)
             plan.append((b, False))
-        # 2. filter and predict: each valve's batches in order, valves in parallel (the compiled
-        #    kernels release the GIL)
+        # 2. filter and predict each valve's batches in order (measured: spreading valves over
+        #    threads is slower here, the Python between the GIL-free kernels serializes them)
         chains: dict[str, list[TelemetryBatch]] = {}
         for b, duplicate in plan:
             if not duplicate:
@@ -132,7 +119,7 @@ def ingest_batches(db: Database, batches: list[TelemetryBatch], *,
                 out.append((estimate, prognosis))
             return out
 
-        computed = _map_valves(run_chain, list(chains))
+        computed = {vid: run_chain(vid) for vid in chains}
         # 3. rows and results in request order
         results: list[dict[str, Any]] = []
         batch_rows: list[dict[str, Any]] = []
