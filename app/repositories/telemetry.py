@@ -12,28 +12,27 @@ from app.models import PrognosisSnapshot, TelemetryBatch
 
 
 def existing_batch_ids(session: Session, keys: Iterable[tuple[str, str]]) -> set[tuple[str, str]]:
-    """Which (valve_id, batch_id) pairs are already stored."""
-    by_valve: dict[str, set[str]] = {}
-    for valve_id, batch_id in keys:
-        by_valve.setdefault(valve_id, set()).add(batch_id)
-    found: set[tuple[str, str]] = set()
-    for valve_id, ids in by_valve.items():
-        rows = session.execute(
-            select(TelemetryBatch.valve_id, TelemetryBatch.batch_id)
-            .where(TelemetryBatch.valve_id == valve_id, TelemetryBatch.batch_id.in_(sorted(ids)))
-        )
-        found.update((r[0], r[1]) for r in rows)
-    return found
+    """Which (valve_id, batch_id) pairs are already stored (one query for the whole request:
+    the unique (valve_id, batch_id) index answers both IN lists)."""
+    wanted = set(keys)
+    if not wanted:
+        return set()
+    rows = session.execute(
+        select(TelemetryBatch.valve_id, TelemetryBatch.batch_id)
+        .where(TelemetryBatch.valve_id.in_(sorted({v for v, _ in wanted})),
+               TelemetryBatch.batch_id.in_(sorted({b for _, b in wanted})))
+    )
+    return {(r[0], r[1]) for r in rows} & wanted
 
 
 def insert_batches(session: Session, rows: Sequence[dict[str, Any]]) -> None:
-    if rows:
-        session.execute(insert(TelemetryBatch), list(rows))
+    if rows:  # Core executemany: the ORM's bulk path adds nothing here and costs time
+        session.connection().execute(insert(TelemetryBatch.__table__), list(rows))
 
 
 def insert_snapshots(session: Session, rows: Sequence[dict[str, Any]]) -> None:
     if rows:
-        session.execute(insert(PrognosisSnapshot), list(rows))
+        session.connection().execute(insert(PrognosisSnapshot.__table__), list(rows))
 
 
 def batches_for(session: Session, valve_id: str) -> list[TelemetryBatch]:
