@@ -96,7 +96,9 @@ def main(argv: list[str] | None = None) -> int:
         table.add_row(f"server RSS, {args.valves:,} valves streaming",
                       f"{m['after_first_pass']:.0f} -> {m['end']:.0f} MB (max {m['max']:.0f})", "", "",
                       "< 500 MB, flat", "yes" if verdicts["rss_mb"] else "no")
-        table.caption = f"database: {svc['database']}"
+        st = svc["startup"]
+        table.caption = (f"database: {svc['database']}; server ready {st['ready_s']:.1f} s after start "
+                         f"(migrations + loading the compiled kernels), first 600-sample batch {st['first_batch_ms']:.0f} ms")
     results["targets_met"] = verdicts
     console.print(table)
     Path(args.out).write_text(json.dumps(results, indent=2) + "\n")

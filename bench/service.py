@@ -46,6 +46,7 @@ def server(database_url: str):
     proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", str(port), "--log-level", "warning"],
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     base = f"http://127.0.0.1:{port}"
+    started = time.perf_counter()
     try:
         deadline = time.time() + 120
         while time.time() < deadline:
@@ -58,6 +59,7 @@ def server(database_url: str):
                 time.sleep(0.2)
         else:
             raise RuntimeError("server did not start within 120 s")
+        STARTUP["ready_s"] = time.perf_counter() - started
         yield base, proc.pid
     finally:
         proc.terminate()
@@ -65,6 +67,9 @@ def server(database_url: str):
             proc.wait(timeout=20)
         except subprocess.TimeoutExpired:
             proc.kill()
+
+
+STARTUP: dict[str, float] = {}
 
 
 def rss_mb(pid: int) -> float:
@@ -121,12 +126,15 @@ def run(database_url: str | None = None, *, fleet_valves: int = 10_000, note: Ca
 
             note("one valve, batches of 600 samples")
             stream = streams[0]
-            n_req = 30
-            _ = client.post(f"{API}/valves/{ids[0]}/telemetry", json=_batch(stream, 0, 600, 0.0))  # warm-up
+            n_req = 40
+            bodies = [orjson.dumps(_batch(stream, 600 * k, 600, 0.0)) for k in range(n_req + 1)]
+            headers = {"content-type": "application/json"}
+            first = time.perf_counter()
+            client.post(f"{API}/valves/{ids[0]}/telemetry", content=bodies[0], headers=headers).raise_for_status()
+            results["startup"] = {"ready_s": STARTUP["ready_s"], "first_batch_ms": (time.perf_counter() - first) * 1e3}
             started = time.perf_counter()
-            for k in range(1, n_req + 1):
-                r = client.post(f"{API}/valves/{ids[0]}/telemetry", json=_batch(stream, 600 * k, 600, 0.0))
-                r.raise_for_status()
+            for body in bodies[1:]:  # bodies are encoded beforehand: the logger's work is not timed
+                client.post(f"{API}/valves/{ids[0]}/telemetry", content=body, headers=headers).raise_for_status()
             elapsed = time.perf_counter() - started
             results["single_valve"] = {"samples_per_s": n_req * 600 / elapsed, "requests": n_req}
 
@@ -146,8 +154,8 @@ def run(database_url: str | None = None, *, fleet_valves: int = 10_000, note: Ca
             # every valve gets a first batch (also gives all 10,000 a prognosis for the GETs)
             groups = [ids[i:i + per_req] for i in range(1, len(ids), per_req)]
             timings, sent = [], 0
-            for g in groups:
-                body = fleet_request(g)
+            bodies = [fleet_request(g) for g in groups]
+            for body in bodies:
                 started = time.perf_counter()
                 r = client.post(f"{API}/telemetry", content=body, headers={"content-type": "application/json"})
                 r.raise_for_status()

@@ -290,6 +290,19 @@ def _rul_draws(mean_b, mean_w, chol, z, u, f_p, f_q, coef, domain, use_surrogate
     return inside, unbounded, mean_speed, math.sqrt(max(s2 / m - mean_speed * mean_speed, 0.0))
 
 
+def _cholesky_2x2(cov: np.ndarray) -> np.ndarray:
+    """Lower Cholesky factor of a 2x2 covariance, (2, 2); the independent factor if the
+    correlation makes it indefinite (numpy's general routine costs more than the draws here)."""
+    c00, c11 = max(float(cov[0, 0]), 0.0), max(float(cov[1, 1]), 0.0)
+    c10 = 0.5 * (float(cov[0, 1]) + float(cov[1, 0]))
+    l00 = math.sqrt(c00)
+    l10 = c10 / l00 if l00 > 0 else 0.0
+    rest = c11 - l10 * l10
+    if rest < 0:
+        return np.array([[l00, 0.0], [0.0, math.sqrt(c11)]])
+    return np.array([[l00, 0.0], [l10, math.sqrt(rest)]])
+
+
 def rul_distribution(params: ValveParams, surrogate: SurrogateFit | None, mean_bw: np.ndarray,
                      cov_bw: np.ndarray, fraction: FractionEstimate, usage_time_s: float, *,
                      trend_slope: float = 0.0, rul_cap_s: float = 1e9,
@@ -299,11 +312,7 @@ def rul_distribution(params: ValveParams, surrogate: SurrogateFit | None, mean_b
     mean_bw (2,), cov_bw (2, 2); ``draws`` are (z (m, 2) standard normals, u (m,) uniforms).
     """
     z, u = draws if draws is not None else standard_draws()
-    cov = 0.5 * (cov_bw + cov_bw.T)
-    try:
-        chol = np.linalg.cholesky(cov)
-    except np.linalg.LinAlgError:
-        chol = np.diag(np.sqrt(np.clip(np.diag(cov), 0.0, None)))
+    chol = _cholesky_2x2(cov_bw)
     use = surrogate is not None and surrogate.success
     coef = np.asarray(surrogate.coefficients if use else (0.0, 0.0, 0.0), dtype=np.float64)
     d = surrogate.domain if use else None
