@@ -183,13 +183,6 @@ class Summary:
     def as_dict(self) -> dict[str, float]:
         return {"mean": self.mean, "p05": self.p05, "p10": self.p10, "p50": self.p50, "p95": self.p95}
 
-    @classmethod
-    def of(cls, x: np.ndarray) -> "Summary":
-        """Mean and percentiles (linear interpolation, as numpy's default) of draws ``x`` (m,)."""
-        out = np.empty(1 + _SUMMARY_LEVELS.size)
-        _summary(np.array(x, dtype=np.float64), _SUMMARY_LEVELS, out)
-        return cls(*map(float, out))
-
 
 @dataclass(frozen=True, slots=True)
 class RulDistribution:

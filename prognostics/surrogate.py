@@ -59,15 +59,6 @@ def simulate_to_eol(b0, w, model, omega_min, max_time_s):
     return max_time_s
 
 
-@njit(cache=True)
-def simulate_to_eol_many(b0, w, model, omega_min, max_time_s):
-    """Algorithm 1 for each pair of ``b0`` (m,) and ``w`` (m,); returns (m,)."""
-    out = np.empty(b0.shape[0])
-    for i in range(b0.shape[0]):
-        out[i] = simulate_to_eol(b0[i], w[i], model, omega_min, max_time_s)
-    return out
-
-
 @dataclass(frozen=True, slots=True)
 class SurrogateDomain:
     """Where the fit was made and may be used: b in [friction_min, friction_max], w_b in

@@ -372,10 +372,6 @@ def initial_filter_state(nominal_friction: float, tuning: FilterTuning) -> Filte
                        converged=False)
 
 
-def measurement_variance_deg2(position_noise_deg: float) -> float:
-    return position_noise_deg**2
-
-
 __all__ = [
     "DEG_PER_RAD", "FilterState", "FilterTuning", "N_STATE", "cholesky_lower", "initial_filter_state",
     "merwe_weights", "repair_covariance", "run_filter", "sigma_points", "ukf_step", "unscented_update",

@@ -53,10 +53,6 @@ class FractionEstimate:
     a: float
     b: float
 
-    def ppf(self, u: np.ndarray) -> np.ndarray:
-        """Quantiles at probabilities ``u`` (any shape)."""
-        return special.betaincinv(self.a, self.b, u)
-
     def quantile_grid(self) -> tuple[np.ndarray, np.ndarray]:
         """(probabilities, quantiles) at 19 points, to interpolate for many draws at once."""
         return _PPF_GRID, special.betaincinv(self.a, self.b, _PPF_GRID)

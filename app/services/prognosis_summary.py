@@ -1,12 +1,11 @@
 """From a library prognosis to what the service stores and returns: JSON-safe numbers and the
-summary columns used for sorting and filtering the fleet (p10 via app/rul_quantiles.py)."""
+summary columns used for sorting and filtering the fleet."""
 
 from __future__ import annotations
 
 import math
 from typing import Any
 
-from app.rul_quantiles import rul_quantile
 
 
 def json_safe(value: Any) -> Any:
@@ -28,7 +27,7 @@ def summary_columns(prognosis: dict[str, Any]) -> dict[str, Any]:
     return {
         "rul_mean_s": rul.get("mean"),
         "rul_p05_s": rul.get("p05"),
-        "rul_p10_s": rul_quantile(rul, 0.10),
+        "rul_p10_s": rul.get("p10"),  # exact, from the draws
         "rul_p50_s": rul.get("p50"),
         "rul_p95_s": rul.get("p95"),
         "status": prognosis.get("status"),
