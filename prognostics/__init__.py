@@ -5,7 +5,9 @@ Pure numpy/scipy/numba; it never touches the web, a database or the environment.
 """
 
 from prognostics.errors import PrognosticsError, TelemetryError, ValveModelError
-from prognostics.estimate import IngestResult, Prognosis, ValveEstimate, ingest, initial_estimate, predict
+from prognostics.estimate import (
+    IngestResult, Prognosis, ValveEstimate, ingest, ingest_many, initial_estimate, predict,
+)
 from prognostics.surrogate import SurrogateDomain, SurrogateFit, fit_surrogate
 from prognostics.ukf import FilterState, FilterTuning
 from prognostics.valve import ValveParams
@@ -13,5 +15,5 @@ from prognostics.valve import ValveParams
 __all__ = [
     "FilterState", "FilterTuning", "IngestResult", "PrognosticsError", "Prognosis", "SurrogateDomain",
     "SurrogateFit", "TelemetryError", "ValveEstimate", "ValveModelError", "ValveParams", "fit_surrogate",
-    "ingest", "initial_estimate", "predict",
+    "ingest", "ingest_many", "initial_estimate", "predict",
 ]

@@ -5,6 +5,9 @@
 from __future__ import annotations
 
 import math
+import os
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -81,13 +84,27 @@ def _as_samples(name: str, values, n: int | None) -> np.ndarray:
     return a
 
 
-def ingest(params: ValveParams, tuning: FilterTuning, estimate: ValveEstimate, t_s, command_ma,
-           position_deg) -> IngestResult:
-    """Filter a batch of telemetry (t_s strictly increasing, after ``estimate.last_t``).
+@dataclass(slots=True)
+class _Work:
+    """One batch on its way through the filter: inputs, kernel scratch and outputs."""
 
-    Pure: the inputs are not modified. Gaps longer than ``tuning.gap_s`` are not usage time;
-    after one the filter re-acquires position and speed and keeps the damage estimate.
-    """
+    params: ValveParams
+    tuning: FilterTuning
+    estimate: ValveEstimate
+    t: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    theta_d: np.ndarray
+    x: np.ndarray
+    p: np.ndarray
+    t_prev: float
+    u_prev: float
+    out: tuple[np.ndarray, ...]  # omega, b, w, pbb, pww, dt
+    kernel: tuple = ()  # log_rho, converged, repairs, reacquisitions
+
+
+def _prepare(params: ValveParams, tuning: FilterTuning, estimate: ValveEstimate, t_s, command_ma,
+             position_deg) -> _Work:
     t = _as_samples("t_s", t_s, None)
     if t.size == 0:
         raise TelemetryError("a batch needs at least one sample, had 0")
@@ -99,23 +116,32 @@ def ingest(params: ValveParams, tuning: FilterTuning, estimate: ValveEstimate, t
         raise TelemetryError(f"t_s must be strictly increasing, t_s[{i}]={float(t[i])!r} follows {float(t[i - 1])!r}")
     if estimate.last_t is not None and not t[0] > estimate.last_t:
         raise TelemetryError(f"t_s[0]={float(t[0])!r} is not after the last accepted sample {estimate.last_t!r}")
-
     theta_d = np.clip(command_to_setpoint_rad(u), 0.0, FULL_STROKE_RAD)
-    fs = estimate.filter
-    x = fs.mean.copy()
-    p = fs.cov.copy()
-    n = t.size
-    omega, b, w, pbb, pww, dt = (np.empty(n) for _ in range(6))
-    t_prev = math.nan if estimate.last_t is None else estimate.last_t
     u_prev = theta_d[0] if estimate.last_command_ma is None else float(
         np.clip(command_to_setpoint_rad(estimate.last_command_ma), 0.0, FULL_STROKE_RAD))
-    lam, wm, wc = tuning.weights()
-    log_rho, converged, repairs, reacq = run_filter(
-        x, p, fs.log_wear_noise, fs.converged, t_prev, u_prev, t, theta_d, y, params.model_vector(),
-        tuning.tuning_vector(params.position_noise**2), lam, wm, wc, omega, b, w, pbb, pww, dt)
+    n = t.size
+    return _Work(params=params, tuning=tuning, estimate=estimate, t=t, u=u, y=y, theta_d=theta_d,
+                 x=estimate.filter.mean.copy(), p=estimate.filter.cov.copy(),
+                 t_prev=math.nan if estimate.last_t is None else estimate.last_t, u_prev=float(u_prev),
+                 out=tuple(np.empty(n) for _ in range(6)))
 
-    usage_before = estimate.usage.usage_s
-    cum_usage = usage_before + np.cumsum(dt)
+
+def _filter(work: _Work) -> _Work:
+    """The compiled loop (it releases the GIL, so several can run on several cores)."""
+    fs, params, tuning = work.estimate.filter, work.params, work.tuning
+    lam, wm, wc = tuning.weights()
+    work.kernel = run_filter(
+        work.x, work.p, fs.log_wear_noise, fs.converged, work.t_prev, work.u_prev, work.t, work.theta_d, work.y,
+        params.model_vector(), tuning.tuning_vector(params.position_noise**2), lam, wm, wc, *work.out)
+    return work
+
+
+def _finish(work: _Work) -> IngestResult:
+    params, tuning, estimate, fs = work.params, work.tuning, work.estimate, work.estimate.filter
+    omega, b, w, pbb, pww, dt = work.out
+    log_rho, converged, repairs, reacq = work.kernel
+    n = work.t.size
+    cum_usage = estimate.usage.usage_s + np.cumsum(dt)
     moving = np.abs(omega) > params.moving_threshold
     usage = update_usage(estimate.usage, dt, moving, tuning.moving_block_s)
 
@@ -136,13 +162,44 @@ def ingest(params: ValveParams, tuning: FilterTuning, estimate: ValveEstimate, t
             trend = trend.add(b[pick], w[pick], pending)
 
     new = ValveEstimate(
-        filter=FilterState(mean=x, cov=p, log_wear_noise=float(log_rho), converged=bool(converged),
+        filter=FilterState(mean=work.x, cov=work.p, log_wear_noise=float(log_rho), converged=bool(converged),
                            repairs=fs.repairs + int(repairs)),
-        usage=usage, trend=trend, last_t=float(t[-1]), last_command_ma=float(u[-1]),
+        usage=usage, trend=trend, last_t=float(work.t[-1]), last_command_ma=float(work.u[-1]),
         samples=estimate.samples + n, converged_usage_s=converged_usage_s,
         reacquisitions=estimate.reacquisitions + int(reacq))
     return IngestResult(estimate=new, omega_rad_s=omega, friction=b, wear_rate=w, friction_var=pbb,
                         wear_rate_var=pww, usage_dt_s=dt, usage_time_s=cum_usage)
+
+
+def ingest(params: ValveParams, tuning: FilterTuning, estimate: ValveEstimate, t_s, command_ma,
+           position_deg) -> IngestResult:
+    """Filter a batch of telemetry (t_s strictly increasing, after ``estimate.last_t``).
+
+    Pure: the inputs are not modified. Gaps longer than ``tuning.gap_s`` are not usage time;
+    after one the filter re-acquires position and speed and keeps the damage estimate.
+    """
+    return _finish(_filter(_prepare(params, tuning, estimate, t_s, command_ma, position_deg)))
+
+
+_POOL = ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1), thread_name_prefix="prognostics")
+# below this many samples in all, handing the loops to threads costs more than it saves
+_PARALLEL_MIN_SAMPLES = 20_000
+
+
+def ingest_many(batches: Sequence[tuple[ValveParams, FilterTuning, ValveEstimate, np.ndarray, np.ndarray,
+                                        np.ndarray]]) -> list[IngestResult]:
+    """``ingest`` for batches of *different* valves, the compiled loops spread over all cores.
+
+    Each item is (params, tuning, estimate, t_s, command_ma, position_deg); the results are in
+    the same order and equal ``ingest`` of each item. Validation errors are raised before any
+    filtering starts.
+    """
+    works = [_prepare(*item) for item in batches]
+    if len(works) > 1 and sum(wk.t.size for wk in works) >= _PARALLEL_MIN_SAMPLES:
+        works = list(_POOL.map(_filter, works))
+    else:
+        works = [_filter(wk) for wk in works]
+    return [_finish(wk) for wk in works]
 
 
 @dataclass(frozen=True, slots=True)

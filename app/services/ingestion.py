@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from prognostics import PrognosticsError, ValveEstimate, ingest, initial_estimate, predict
+from prognostics import PrognosticsError, ValveEstimate, ingest, ingest_many, initial_estimate, predict
 
 from app.db import Database
 from app.errors import InvalidInput, NotFound, StaleBatch
@@ -46,6 +46,13 @@ def unpack(blob: bytes) -> np.ndarray:
     return np.frombuffer(blob, dtype="<f8")
 
 
+def _ingest_one(batch: TelemetryBatch, item: tuple):
+    try:
+        return ingest(*item)
+    except PrognosticsError as exc:
+        raise InvalidInput(f"telemetry rejected by the filter: {exc}", loc=batch.loc) from exc
+
+
 def ingest_batches(db: Database, batches: list[TelemetryBatch], *,
                    valve_loc: tuple[str | int, ...] | None = None) -> list[dict[str, Any]]:
     """Apply ``batches`` (in request order) -> one result per batch:
@@ -62,8 +69,8 @@ def ingest_batches(db: Database, batches: list[TelemetryBatch], *,
                                loc=valve_loc or (*b.loc, "valve_id"))
         models = models_repo.get_many(session, (v.model_id for v in valves.values()))
         serving = models_repo.serving_surrogate_keys(session, models)
-        fits = {mid: model_objects.surrogate_by_id(sid, lambda i: models_repo.surrogate_fit(session, i))
-                for mid, (sid, _) in serving.items()}
+        fit_by_model = {mid: model_objects.surrogate_by_id(sid, lambda i: models_repo.surrogate_fit(session, i))
+                        for mid, (sid, _) in serving.items()}
         seen = telemetry_repo.existing_batch_ids(
             session, ((b.valve_id, b.batch_id) for b in batches if b.batch_id is not None))
         states = {
@@ -91,35 +98,38 @@ def ingest_batches(db: Database, batches: list[TelemetryBatch], *,
             if b.batch_id is not None:
                 seen.add(key)
             plan.append((b, False))
-        # 2. filter and predict each valve's batches in order (measured: spreading valves over
-        #    threads is slower here, the Python between the GIL-free kernels serializes them)
+        # 2. filter and predict: round k takes the k-th new batch of every valve, so the
+        #    filter loops of different valves run side by side on all cores (ingest_many)
         chains: dict[str, list[TelemetryBatch]] = {}
         for b, duplicate in plan:
             if not duplicate:
                 chains.setdefault(b.valve_id, []).append(b)
-
-        def run_chain(valve_id: str) -> list[tuple[ValveEstimate, dict[str, Any]]]:
-            state = states[valve_id]
-            model = models[state.valve.model_id]
-            params, tuning = model_objects.physics(model.model_id, model.version, model.params, model.tuning)
-            fit = fits.get(model.model_id)
-            surrogate_version = serving[model.model_id][1] if fit is not None else None
-            estimate = state.estimate or initial_estimate(params, tuning)
-            out = []
-            for b in chains[valve_id]:
-                try:
-                    estimate = ingest(params, tuning, estimate, b.t_s, b.command_ma, b.position_deg).estimate
-                except PrognosticsError as exc:
-                    raise InvalidInput(f"telemetry rejected by the filter: {exc}", loc=b.loc) from exc
+        physics, fits, surrogate_versions, current = {}, {}, {}, {}
+        for vid in chains:
+            model = models[states[vid].valve.model_id]
+            physics[vid] = model_objects.physics(model.model_id, model.version, model.params, model.tuning)
+            fits[vid] = fit_by_model.get(model.model_id)
+            surrogate_versions[vid] = serving[model.model_id][1] if fits[vid] is not None else None
+            current[vid] = states[vid].estimate or initial_estimate(*physics[vid])
+        computed: dict[str, list[tuple[ValveEstimate, dict[str, Any]]]] = {vid: [] for vid in chains}
+        for k in range(max((len(c) for c in chains.values()), default=0)):
+            round_batches = [c[k] for c in chains.values() if len(c) > k]
+            items = [(*physics[b.valve_id], current[b.valve_id], b.t_s, b.command_ma, b.position_deg)
+                     for b in round_batches]
+            try:
+                filtered = ingest_many(items)
+            except PrognosticsError:
+                filtered = [_ingest_one(b, item) for b, item in zip(round_batches, items)]  # names the batch
+            for b, result in zip(round_batches, filtered):
+                vid = b.valve_id
+                params, tuning = physics[vid]
                 prognosis = {
-                    "valve_id": valve_id, "model_version": model.version,
-                    "surrogate_version": surrogate_version,
-                    **predict(params, tuning, fit, estimate).as_dict(),  # JSON-ready
+                    "valve_id": vid, "model_version": models[states[vid].valve.model_id].version,
+                    "surrogate_version": surrogate_versions[vid],
+                    **predict(params, tuning, fits[vid], result.estimate).as_dict(),  # JSON-ready
                 }
-                out.append((estimate, prognosis))
-            return out
-
-        computed = {vid: run_chain(vid) for vid in chains}
+                current[vid] = result.estimate
+                computed[vid].append((result.estimate, prognosis))
         # 3. rows and results in request order
         results: list[dict[str, Any]] = []
         batch_rows: list[dict[str, Any]] = []

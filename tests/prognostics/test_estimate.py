@@ -14,6 +14,7 @@ from prognostics import (
     ValveParams,
     fit_surrogate,
     ingest,
+    ingest_many,
     initial_estimate,
     predict,
 )
@@ -125,3 +126,20 @@ def test_prognosis_fields_and_status(sim):
     # no surrogate: Algorithm 1 directly gives the same answer
     direct = predict(P, T, None, est).as_dict()
     assert direct["rul_s"]["p50"] == pytest.approx(d["rul_s"]["p50"], rel=1e-3)
+
+
+def test_ingest_many_equals_ingest_of_each_valve():
+    sims = [simulate(Scenario(f"m{i}", 1e-3 * (i + 1), 1e-5 * i, (1.0, 0.6, 0.4)[i]), P,
+                     rng=np.random.default_rng(20 + i)) for i in range(3)]
+    ests = [initial_estimate(P, T) for _ in sims]
+    for k in range(0, 30_000, 10_000):  # 30,000 samples per round: the threaded path
+        items = [(P, T, e, s.telemetry.t_s[k:k + 10_000], s.telemetry.command_ma[k:k + 10_000],
+                  s.telemetry.position_deg[k:k + 10_000]) for e, s in zip(ests, sims)]
+        many = ingest_many(items)
+        one = [ingest(*item) for item in items]
+        for a, b in zip(many, one):
+            assert_same(a.estimate, b.estimate)
+            np.testing.assert_array_equal(a.omega_rad_s, b.omega_rad_s)
+        ests = [r.estimate for r in many]
+    with pytest.raises(TelemetryError, match="position_deg"):
+        ingest_many([(P, T, ests[0], np.array([1e9]), np.array([4.0]), np.array([np.nan]))])
