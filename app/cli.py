@@ -120,6 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    logging.getLogger("alembic").setLevel(logging.WARNING)  # its per-plugin start-up lines bury the URL
     logging.getLogger("httpx").setLevel(logging.WARNING)  # the demo client logs every request
     args = build_parser().parse_args(argv)
     return int(args.func(args) or 0)
