@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from typing import Any
 
-from sqlalchemy import ColumnElement, func, select
+from sqlalchemy import ColumnElement, bindparam, func, select, update
 from sqlalchemy.orm import Session
 
 from app.models import Valve
@@ -32,6 +32,18 @@ def lock(session: Session, valve_ids: Iterable[str]) -> dict[str, Valve]:
         select(Valve).where(Valve.valve_id.in_(ids)).order_by(Valve.valve_id).with_for_update()
     )
     return {row.valve_id: row for row in rows}
+
+
+def save_states(session: Session, rows: list[dict[str, Any]]) -> None:
+    """Write each valve's new filter state and prognosis summary: one executemany UPDATE
+    (rows hold ``valve_id`` and the columns to set, the same columns in every row)."""
+    if not rows:
+        return
+    table = Valve.__table__
+    columns = [c for c in rows[0] if c != "valve_id"]
+    stmt = (update(table).where(table.c.valve_id == bindparam("key_valve_id"))
+            .values({c: bindparam(c) for c in columns}))
+    session.connection().execute(stmt, [{**r, "key_valve_id": r["valve_id"]} for r in rows])
 
 
 def add(session: Session, *, valve_id: str, model_id: str, label: str | None, site: str | None) -> Valve:

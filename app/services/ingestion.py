@@ -25,7 +25,7 @@ from app.repositories import valve_models as models_repo
 from app.repositories import valves as valves_repo
 from app.schemas.telemetry import TelemetryBatch
 from app.services import model_objects
-from app.services.prognosis_summary import json_safe, summary_columns
+from app.services.prognosis_summary import summary_columns
 
 
 @dataclass
@@ -158,24 +158,17 @@ def ingest_batches(db: Database, batches: list[TelemetryBatch], *,
                 "rul_p50_s": (prognosis.get("rul_s") or {}).get("p50"), "prognosis": prognosis,
                 "created_at": now,
             })
-            state.valve.batches += 1
             results.append({"valve_id": b.valve_id, "batch_id": b.batch_id, "accepted": b.n,
                             "duplicate": False, "prognosis": prognosis})
 
         telemetry_repo.insert_batches(session, batch_rows)
         telemetry_repo.insert_snapshots(session, snapshot_rows)
-        for state in states.values():
-            if not state.changed:
-                continue
-            v = state.valve
-            v.estimate = json_safe(state.estimate.to_dict())
-            v.samples = int(state.estimate.samples)
-            v.usage_time_s = float(state.estimate.usage_time_s)
-            v.last_t = state.last_t
-            v.prognosis = state.prognosis
-            v.model_version = state.prognosis["model_version"]
-            for column, value in summary_columns(state.prognosis).items():
-                setattr(v, column, value)
-            v.updated_at = now
+        valves_repo.save_states(session, [
+            {"valve_id": vid, "estimate": st.estimate.to_dict(), "samples": int(st.estimate.samples),
+             "usage_time_s": float(st.estimate.usage_time_s), "last_t": st.last_t, "prognosis": st.prognosis,
+             "model_version": st.prognosis["model_version"], "batches": st.valve.batches + len(chains[vid]),
+             "updated_at": now, **summary_columns(st.prognosis)}
+            for vid, st in states.items() if st.changed
+        ])
         publish_prognoses(session, results, valves)  # live dashboards; delivered on commit
         return results

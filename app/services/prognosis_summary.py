@@ -1,24 +1,9 @@
-"""From a library prognosis to what the service stores and returns: JSON-safe numbers and the
-summary columns used for sorting and filtering the fleet."""
+"""From a library prognosis (already JSON-ready, see ``Prognosis.as_dict``) to the summary
+columns used for sorting and filtering the fleet."""
 
 from __future__ import annotations
 
-import math
 from typing import Any
-
-
-
-def json_safe(value: Any) -> Any:
-    """Non-finite floats -> None (JSON has no inf/nan; PostgreSQL JSONB rejects them)."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    if hasattr(value, "item") and callable(value.item):  # numpy scalar
-        return json_safe(value.item())
-    return value
 
 
 def summary_columns(prognosis: dict[str, Any]) -> dict[str, Any]:
