@@ -56,13 +56,18 @@ def main(argv: list[str] | None = None) -> int:
         results["core"] = core.run()
     default = next(iter(results["core"].values()))
     reference = default["reference_steps_per_s"]
-    results["reference_steps_per_s"] = reference
     if not args.core_only:
         from bench import service
 
         with console.status("service figures") as status:
             results["service"] = service.run(args.database, fleet_valves=args.valves,
                                              note=lambda s: status.update(f"service: {s}"))
+        with console.status("reference again (the machine's speed drifts)"):
+            again = core.reference_again()
+        results["reference_steps_per_s_after"] = again
+        # the end-to-end ratios use the mean of the reference before and after them
+        reference = 0.5 * (reference + again)
+    results["reference_steps_per_s"] = reference
 
     table = Table(title=f"valve-health benchmark (reference: filterpy 1.4.5 UKF loop, {reference:,.0f} steps/s)")
     for col in ("figure", "measured", "reference", "ratio / limit", "target", "met"):

@@ -20,61 +20,81 @@ def telemetry(seconds: float, seed: int = 1) -> Telemetry:
     return sim.telemetry
 
 
-def reference_steps_per_s(tel: Telemetry, params: ValveParams, tuning: FilterTuning, steps: int,
-                          repeats: int = 3) -> float:
+class _Reference:
     """filterpy 1.4.5's UKF loop: one Python call of the compiled transition per sigma point."""
-    model = params.model_vector()
-    dt = float(tel.t_s[1] - tel.t_s[0])
-    n_sub = substeps_for(dt, tuning.max_substep_s)
-    theta_d = command_to_setpoint_rad(tel.command_ma)
-    holder = [0.0]
-    out = np.empty(N_STATE)
 
-    def fx(x, dt):
-        lumped_transition(np.ascontiguousarray(x), holder[0], dt, n_sub, model, out)
-        return out.copy()
+    def __init__(self, tel: Telemetry, params: ValveParams, tuning: FilterTuning):
+        model = params.model_vector()
+        dt = float(tel.t_s[1] - tel.t_s[0])
+        n_sub = substeps_for(dt, tuning.max_substep_s)
+        self.theta_d = command_to_setpoint_rad(tel.command_ma)
+        self.z = tel.position_deg
+        holder = self.holder = [0.0]
+        out = np.empty(N_STATE)
 
-    pts = MerweScaledSigmaPoints(N_STATE, alpha=tuning.sigma_alpha, beta=tuning.sigma_beta, kappa=tuning.sigma_kappa)
-    ukf = UnscentedKalmanFilter(dim_x=N_STATE, dim_z=1, dt=dt, fx=fx,
-                                hx=lambda x: np.array([x[0] * DEG_PER_RAD]), points=pts)
-    fs = initial_filter_state(params.friction, tuning)
-    ukf.x, ukf.P = fs.mean.copy(), fs.cov.copy()
-    ukf.x[0] = np.radians(tel.position_deg[0])
-    ukf.R = np.array([[params.position_noise**2]])
-    ukf.Q = np.diag([tuning.process_noise_position * dt, tuning.process_noise_speed * dt, 1e-14, 1e-14])
-    best = np.inf
-    k = 0
-    for _ in range(repeats):  # best of several runs: the figure least disturbed by other load
+        def fx(x, dt):
+            lumped_transition(np.ascontiguousarray(x), holder[0], dt, n_sub, model, out)
+            return out.copy()
+
+        pts = MerweScaledSigmaPoints(N_STATE, alpha=tuning.sigma_alpha, beta=tuning.sigma_beta,
+                                     kappa=tuning.sigma_kappa)
+        ukf = self.ukf = UnscentedKalmanFilter(dim_x=N_STATE, dim_z=1, dt=dt, fx=fx,
+                                               hx=lambda x: np.array([x[0] * DEG_PER_RAD]), points=pts)
+        fs = initial_filter_state(params.friction, tuning)
+        ukf.x, ukf.P = fs.mean.copy(), fs.cov.copy()
+        ukf.x[0] = np.radians(tel.position_deg[0])
+        ukf.R = np.array([[params.position_noise**2]])
+        ukf.Q = np.diag([tuning.process_noise_position * dt, tuning.process_noise_speed * dt, 1e-14, 1e-14])
+        self.k = 0
+
+    def steps_per_s(self, steps: int) -> float:
         started = time.perf_counter()
         for _ in range(steps):
-            k += 1
-            holder[0] = theta_d[k - 1]
-            ukf.predict()
-            ukf.update(np.array([tel.position_deg[k]]))
-        best = min(best, time.perf_counter() - started)
-    return steps / best
+            self.k += 1
+            self.holder[0] = self.theta_d[self.k - 1]
+            self.ukf.predict()
+            self.ukf.update(np.array([self.z[self.k]]))
+        return steps / (time.perf_counter() - started)
 
 
-def compiled_steps_per_s(tel: Telemetry, params: ValveParams, tuning: FilterTuning, repeats: int = 5) -> float:
+def reference_steps_per_s(tel: Telemetry, params: ValveParams, tuning: FilterTuning, steps: int,
+                          repeats: int = 7) -> float:
+    """Median of ``repeats`` runs of ``steps`` reference steps."""
+    ref = _Reference(tel, params, tuning)
+    return float(np.median([ref.steps_per_s(steps) for _ in range(repeats)]))
+
+
+def _compiled_once(tel: Telemetry, params: ValveParams, tuning: FilterTuning, n: int) -> float:
     est = initial_estimate(params, tuning)
-    ingest(params, tuning, est, tel.t_s[:10], tel.command_ma[:10], tel.position_deg[:10])  # compile/load
-    best = np.inf
-    for _ in range(repeats):
-        started = time.perf_counter()
-        ingest(params, tuning, est, tel.t_s, tel.command_ma, tel.position_deg)
-        best = min(best, time.perf_counter() - started)
-    return tel.t_s.size / best
+    started = time.perf_counter()
+    ingest(params, tuning, est, tel.t_s[:n], tel.command_ma[:n], tel.position_deg[:n])
+    return n / (time.perf_counter() - started)
 
 
-def run(progress=None) -> dict:
+def reference_again() -> float:
+    """The default configuration's reference rate, measured again."""
+    params = ValveParams()
+    return reference_steps_per_s(telemetry(1500.0), params, FilterTuning(), steps=1000)
+
+
+def run(progress=None, rounds: int = 9) -> dict:
+    """Reference and compiled filter measured in alternation, ``rounds`` times each, so that
+    both see the same machine speed (it drifts on shared hosts); ratios are per-round medians."""
     params = ValveParams()
     out = {}
-    tel = telemetry(20_000.0)
+    tel = telemetry(3_000.0)
     for label, substep in (("one exact piece per sample (default)", 0.1), ("10 substeps per sample", 0.01)):
         tuning = FilterTuning(max_substep_s=substep)
-        ref = reference_steps_per_s(tel, params, tuning, steps=1500)
-        ours = compiled_steps_per_s(tel, params, tuning)
-        out[label] = {"reference_steps_per_s": ref, "steps_per_s": ours, "ratio": ours / ref}
+        ref = _Reference(tel, params, tuning)
+        _compiled_once(tel, params, tuning, 100)  # load the compiled kernels
+        refs, ours = [], []
+        for _ in range(rounds):
+            refs.append(ref.steps_per_s(1000))
+            ours.append(_compiled_once(tel, params, tuning, 30_000))
+        ratios = [o / r for o, r in zip(ours, refs)]
+        out[label] = {"reference_steps_per_s": float(np.median(refs)), "steps_per_s": float(np.median(ours)),
+                      "ratio": float(np.median(ratios)), "ratio_min": float(min(ratios)),
+                      "ratio_max": float(max(ratios))}
         if progress:
             progress()
     return out
