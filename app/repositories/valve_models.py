@@ -19,14 +19,6 @@ def get(session: Session, model_id: str, *, for_update: bool = False) -> ValveMo
     return session.scalars(stmt).one_or_none()
 
 
-def get_many(session: Session, model_ids: Iterable[str]) -> dict[str, ValveModel]:
-    ids = sorted(set(model_ids))
-    if not ids:
-        return {}
-    rows = session.scalars(select(ValveModel).where(ValveModel.model_id.in_(ids)))
-    return {row.model_id: row for row in rows}
-
-
 def add(session: Session, *, model_id: str, params: dict[str, Any], tuning: dict[str, Any]) -> ValveModel:
     now = utcnow()
     row = ValveModel(model_id=model_id, version=1, params=params, tuning=tuning,
@@ -72,21 +64,28 @@ def serving_surrogates(session: Session, model_ids: Iterable[str]) -> dict[str, 
     return {row.model_id: row for row in rows}
 
 
-def serving_surrogate_keys(session: Session, model_ids: Iterable[str]) -> dict[str, tuple[int, int]]:
-    """Per model, (surrogate id, model version) of the ready surrogate of the highest version;
-    the light form of ``serving_surrogates`` for the ingestion path (fits are cached by id)."""
+def physics_with_serving(session: Session, model_ids: Iterable[str]) -> tuple[dict[str, Any], dict[str, tuple[int, int]]]:
+    """Models (rows with model_id, version, params, tuning) and, per model, (id, version) of its
+    serving surrogate (the ready one of the highest version): one query for ingestion."""
     ids = sorted(set(model_ids))
     if not ids:
-        return {}
-    rows = session.execute(
-        select(Surrogate.model_id, Surrogate.id, Surrogate.model_version)
-        .where(Surrogate.model_id.in_(ids), Surrogate.status == "ready")
+        return {}, {}
+    m, s = ValveModel.__table__.c, Surrogate.__table__.c
+    rows = session.connection().execute(
+        select(m.model_id, m.version, m.params, m.tuning, s.id.label("surrogate_id"),
+               s.model_version.label("surrogate_version"))
+        .select_from(ValveModel.__table__.outerjoin(
+            Surrogate.__table__, (s.model_id == m.model_id) & (s.status == "ready")))
+        .where(m.model_id.in_(ids))
     )
-    best: dict[str, tuple[int, int]] = {}
-    for model_id, sid, version in rows:
-        if model_id not in best or version > best[model_id][1]:
-            best[model_id] = (sid, version)
-    return best
+    models: dict[str, Any] = {}
+    serving: dict[str, tuple[int, int]] = {}
+    for row in rows:
+        models[row.model_id] = row
+        if row.surrogate_id is not None and (
+                row.model_id not in serving or row.surrogate_version > serving[row.model_id][1]):
+            serving[row.model_id] = (row.surrogate_id, row.surrogate_version)
+    return models, serving
 
 
 def surrogate_fit(session: Session, surrogate_id: int) -> dict[str, Any] | None:

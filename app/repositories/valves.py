@@ -34,6 +34,18 @@ def lock(session: Session, valve_ids: Iterable[str]) -> dict[str, Valve]:
     return {row.valve_id: row for row in rows}
 
 
+def lock_states(session: Session, valve_ids: Iterable[str]) -> dict[str, Any]:
+    """Row-lock valves (in id order) and read what ingestion needs, as plain rows (no ORM
+    entities: this runs for every telemetry request)."""
+    ids = sorted(set(valve_ids))
+    v = Valve.__table__.c
+    rows = session.connection().execute(
+        select(v.valve_id, v.model_id, v.site, v.last_t, v.estimate, v.prognosis, v.batches)
+        .where(v.valve_id.in_(ids)).order_by(v.valve_id).with_for_update()
+    )
+    return {row.valve_id: row for row in rows}
+
+
 def save_states(session: Session, rows: list[dict[str, Any]]) -> None:
     """Write each valve's new filter state and prognosis summary: one executemany UPDATE
     (rows hold ``valve_id`` and the columns to set, the same columns in every row)."""

@@ -18,7 +18,6 @@ from prognostics import PrognosticsError, ValveEstimate, ingest, ingest_many, in
 from app.db import Database
 from app.errors import InvalidInput, NotFound, StaleBatch
 from app.events import publish_prognoses
-from app.models import Valve
 from app.models.types import utcnow
 from app.repositories import telemetry as telemetry_repo
 from app.repositories import valve_models as models_repo
@@ -30,7 +29,7 @@ from app.services.prognosis_summary import summary_columns
 
 @dataclass
 class _ValveState:
-    valve: Valve
+    valve: Any  # the locked row (valves_repo.lock_states)
     estimate: ValveEstimate | None
     last_t: float | None
     prognosis: dict[str, Any] | None
@@ -62,13 +61,12 @@ def ingest_batches(db: Database, batches: list[TelemetryBatch], *,
     endpoint); by default it is the batch's own ``valve_id`` field.
     """
     with db.write() as session:
-        valves = valves_repo.lock(session, (b.valve_id for b in batches))
+        valves = valves_repo.lock_states(session, (b.valve_id for b in batches))
         for b in batches:
             if b.valve_id not in valves:
                 raise NotFound(f"valve {b.valve_id!r} is not registered; PUT /valves/{b.valve_id} first",
                                loc=valve_loc or (*b.loc, "valve_id"))
-        models = models_repo.get_many(session, (v.model_id for v in valves.values()))
-        serving = models_repo.serving_surrogate_keys(session, models)
+        models, serving = models_repo.physics_with_serving(session, (v.model_id for v in valves.values()))
         fit_by_model = {mid: model_objects.surrogate_by_id(sid, lambda i: models_repo.surrogate_fit(session, i))
                         for mid, (sid, _) in serving.items()}
         seen = telemetry_repo.existing_batch_ids(
