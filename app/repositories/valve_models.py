@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from typing import Any
 
-from sqlalchemy import func, select, update
+from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
 from app.models import Surrogate, ValveModel
@@ -46,22 +46,10 @@ def get_surrogate(session: Session, model_id: str, model_version: int) -> Surrog
 
 
 def serving_surrogates(session: Session, model_ids: Iterable[str]) -> dict[str, Surrogate]:
-    """Per model, the ready surrogate of the highest version (what prognoses use now)."""
-    ids = sorted(set(model_ids))
-    if not ids:
-        return {}
-    latest = (
-        select(Surrogate.model_id, func.max(Surrogate.model_version).label("v"))
-        .where(Surrogate.model_id.in_(ids), Surrogate.status == "ready")
-        .group_by(Surrogate.model_id)
-        .subquery()
-    )
-    rows = session.scalars(
-        select(Surrogate).join(
-            latest, (Surrogate.model_id == latest.c.model_id) & (Surrogate.model_version == latest.c.v)
-        )
-    )
-    return {row.model_id: row for row in rows}
+    """Per model, the ready surrogate of the highest version (what prognoses use now); the
+    rule lives in ``physics_with_serving``."""
+    _, serving = physics_with_serving(session, model_ids)
+    return {mid: session.get(Surrogate, sid) for mid, (sid, _) in serving.items()}
 
 
 def physics_with_serving(session: Session, model_ids: Iterable[str]) -> tuple[dict[str, Any], dict[str, tuple[int, int]]]:
