@@ -9,6 +9,7 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 
 from app.api import errors
+from app.api.blocking import make_executor
 from app.api.routes import dashboard_data, health, maintenance, models, telemetry, valves, ws
 from app.dashboard import install as install_dashboard
 from app.db import Database
@@ -33,6 +34,7 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
         db = Database.from_url(settings.database_url,
                                sqlite_busy_timeout_ms=settings.sqlite_busy_timeout_ms)
         app.state.db = db
+        app.state.ingest_executor = make_executor(settings.ingest_threads)
         app.state.events = EventHub(db)  # live prognoses for the WebSocket, from any process
         await app.state.events.start()
         worker = None
@@ -47,6 +49,7 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
             if worker is not None:
                 worker.stop()
             await app.state.events.stop()
+            app.state.ingest_executor.shutdown(wait=True)
             db.dispose()
 
     app = FastAPI(

@@ -63,6 +63,9 @@ class Settings(BaseSettings):
     # request body limit for the telemetry endpoints, bytes (guards the fleet endpoint)
     max_body_bytes: int = Field(32 * 1024 * 1024, ge=1024)
     max_batch_samples: int = Field(100_000, ge=1)
+    # threads that parse, filter and store telemetry requests (the filter loops release the GIL;
+    # SQLite serializes writers, PostgreSQL takes concurrent requests for different valves)
+    ingest_threads: int = Field(4, ge=1, le=64)
     # NAMUR NE 43: a 4-20 mA loop reading below 3.6 mA or above 21 mA is a signal fault
     command_ma_min: float = 3.6
     command_ma_max: float = 21.0

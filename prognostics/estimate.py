@@ -181,9 +181,12 @@ def ingest(params: ValveParams, tuning: FilterTuning, estimate: ValveEstimate, t
     return _finish(_filter(_prepare(params, tuning, estimate, t_s, command_ma, position_deg)))
 
 
-_POOL = ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1), thread_name_prefix="prognostics")
+_THREADS = max(1, os.cpu_count() or 1)
+_POOL = ThreadPoolExecutor(max_workers=_THREADS, thread_name_prefix="prognostics")
 # below this many samples in all, handing the loops to threads costs more than it saves
 _PARALLEL_MIN_SAMPLES = 20_000
+# below this many valves, predictions run in the caller's thread (one takes ~0.1 ms)
+_PARALLEL_MIN_PREDICTIONS = 16
 
 
 def ingest_many(batches: Sequence[tuple[ValveParams, FilterTuning, ValveEstimate, np.ndarray, np.ndarray,
@@ -196,10 +199,30 @@ def ingest_many(batches: Sequence[tuple[ValveParams, FilterTuning, ValveEstimate
     """
     works = [_prepare(*item) for item in batches]
     if len(works) > 1 and sum(wk.t.size for wk in works) >= _PARALLEL_MIN_SAMPLES:
-        works = list(_POOL.map(_filter, works))
+        works = _chunked(_filter, works)
     else:
         works = [_filter(wk) for wk in works]
     return [_finish(wk) for wk in works]
+
+
+def predict_many(items: Sequence[tuple[ValveParams, FilterTuning, SurrogateFit | None, ValveEstimate]]
+                 ) -> list[Prognosis]:
+    """``predict`` for many valves, spread over all cores (the draw loop releases the GIL).
+
+    Each item is (params, tuning, surrogate, estimate); the results are in the same order and
+    equal ``predict`` of each item.
+    """
+    if len(items) >= _PARALLEL_MIN_PREDICTIONS:
+        return _chunked(lambda item: predict(*item), items)
+    return [predict(*item) for item in items]
+
+
+def _chunked(fn, items: Sequence) -> list:
+    """``[fn(item) for item in items]`` with one contiguous share of the items per pool thread
+    (one hand-off per thread, not per item: the GIL hand-offs cost more than small items)."""
+    bounds = np.linspace(0, len(items), _THREADS + 1).astype(int)
+    parts = _POOL.map(lambda k: [fn(items[i]) for i in range(bounds[k], bounds[k + 1])], range(_THREADS))
+    return [r for part in parts for r in part]
 
 
 @dataclass(frozen=True, slots=True)

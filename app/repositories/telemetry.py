@@ -5,9 +5,10 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 from typing import Any
 
-from sqlalchemy import insert, select
+from sqlalchemy import bindparam, insert, select
 from sqlalchemy.orm import Session
 
+from app.db import driver_statement
 from app.models import PrognosisSnapshot, TelemetryBatch
 
 
@@ -25,14 +26,21 @@ def existing_batch_ids(session: Session, keys: Iterable[tuple[str, str]]) -> set
     return {(r[0], r[1]) for r in rows} & wanted
 
 
+def _insert(session: Session, table, rows: Sequence[dict[str, Any]]) -> None:
+    """One executemany INSERT on the driver's cursor (rows all hold the same columns)."""
+    if rows:
+        columns = tuple(rows[0])
+        stmt = driver_statement(session, ("insert", table.name, columns),
+                                lambda: insert(table).values({c: bindparam(c) for c in columns}))
+        stmt.execute_many(session, rows)
+
+
 def insert_batches(session: Session, rows: Sequence[dict[str, Any]]) -> None:
-    if rows:  # Core executemany: the ORM's bulk path adds nothing here and costs time
-        session.connection().execute(insert(TelemetryBatch.__table__), list(rows))
+    _insert(session, TelemetryBatch.__table__, rows)
 
 
 def insert_snapshots(session: Session, rows: Sequence[dict[str, Any]]) -> None:
-    if rows:
-        session.connection().execute(insert(PrognosisSnapshot.__table__), list(rows))
+    _insert(session, PrognosisSnapshot.__table__, rows)
 
 
 def batches_for(session: Session, valve_id: str) -> list[TelemetryBatch]:

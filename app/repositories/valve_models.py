@@ -5,9 +5,10 @@ from __future__ import annotations
 from collections.abc import Iterable
 from typing import Any
 
-from sqlalchemy import select, update
+from sqlalchemy import bindparam, select, update
 from sqlalchemy.orm import Session
 
+from app.db import driver_statement
 from app.models import Surrogate, ValveModel
 from app.models.types import utcnow
 
@@ -58,14 +59,17 @@ def physics_with_serving(session: Session, model_ids: Iterable[str]) -> tuple[di
     ids = sorted(set(model_ids))
     if not ids:
         return {}, {}
-    m, s = ValveModel.__table__.c, Surrogate.__table__.c
-    rows = session.connection().execute(
-        select(m.model_id, m.version, m.params, m.tuning, s.id.label("surrogate_id"),
-               s.model_version.label("surrogate_version"))
-        .select_from(ValveModel.__table__.outerjoin(
-            Surrogate.__table__, (s.model_id == m.model_id) & (s.status == "ready")))
-        .where(m.model_id.in_(ids))
-    )
+
+    def build():
+        m, s = ValveModel.__table__.c, Surrogate.__table__.c
+        return (select(m.model_id, m.version, m.params, m.tuning, s.id.label("surrogate_id"),
+                       s.model_version.label("surrogate_version"))
+                .select_from(ValveModel.__table__.outerjoin(
+                    Surrogate.__table__, (s.model_id == m.model_id) & (s.status == bindparam("ready"))))
+                .where(m.model_id.in_([bindparam(f"id_{i}") for i in range(len(ids))])))
+
+    stmt = driver_statement(session, ("valve_models.physics_with_serving", len(ids)), build)
+    rows = stmt.fetch_all(session, {"ready": "ready", **{f"id_{i}": mid for i, mid in enumerate(ids)}})
     models: dict[str, Any] = {}
     serving: dict[str, tuple[int, int]] = {}
     for row in rows:

@@ -8,6 +8,7 @@ from typing import Any
 from sqlalchemy import ColumnElement, bindparam, func, select, update
 from sqlalchemy.orm import Session
 
+from app.db import driver_statement
 from app.models import Valve
 from app.models.types import utcnow
 from app.rul_quantiles import interpolate
@@ -36,13 +37,19 @@ def lock(session: Session, valve_ids: Iterable[str]) -> dict[str, Valve]:
 
 def lock_states(session: Session, valve_ids: Iterable[str]) -> dict[str, Any]:
     """Row-lock valves (in id order) and read what ingestion needs, as plain rows (no ORM
-    entities: this runs for every telemetry request)."""
+    entities, on the driver's cursor: this runs for every telemetry request)."""
     ids = sorted(set(valve_ids))
-    v = Valve.__table__.c
-    rows = session.connection().execute(
-        select(v.valve_id, v.model_id, v.site, v.last_t, v.estimate, v.prognosis, v.batches)
-        .where(v.valve_id.in_(ids)).order_by(v.valve_id).with_for_update()
-    )
+    if not ids:
+        return {}
+
+    def build():
+        v = Valve.__table__.c
+        return (select(v.valve_id, v.model_id, v.site, v.last_t, v.estimate, v.prognosis, v.batches)
+                .where(v.valve_id.in_([bindparam(f"id_{i}") for i in range(len(ids))]))
+                .order_by(v.valve_id).with_for_update())
+
+    stmt = driver_statement(session, ("valves.lock_states", len(ids)), build)
+    rows = stmt.fetch_all(session, {f"id_{i}": vid for i, vid in enumerate(ids)})
     return {row.valve_id: row for row in rows}
 
 
@@ -51,11 +58,15 @@ def save_states(session: Session, rows: list[dict[str, Any]]) -> None:
     (rows hold ``valve_id`` and the columns to set, the same columns in every row)."""
     if not rows:
         return
-    table = Valve.__table__
-    columns = [c for c in rows[0] if c != "valve_id"]
-    stmt = (update(table).where(table.c.valve_id == bindparam("key_valve_id"))
-            .values({c: bindparam(c) for c in columns}))
-    session.connection().execute(stmt, [{**r, "key_valve_id": r["valve_id"]} for r in rows])
+    columns = tuple(c for c in rows[0] if c != "valve_id")
+
+    def build():
+        table = Valve.__table__
+        return (update(table).where(table.c.valve_id == bindparam("key_valve_id"))
+                .values({c: bindparam(c) for c in columns}))
+
+    stmt = driver_statement(session, ("valves.save_states", columns), build)
+    stmt.execute_many(session, [{**r, "key_valve_id": r["valve_id"]} for r in rows])
 
 
 def add(session: Session, *, valve_id: str, model_id: str, label: str | None, site: str | None) -> Valve:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from prognostics import PrognosticsError, ValveEstimate, ingest, ingest_many, initial_estimate, predict
+from prognostics import PrognosticsError, ValveEstimate, ingest, ingest_many, initial_estimate, predict_many
 
 from app.db import Database
 from app.errors import InvalidInput, NotFound, StaleBatch
@@ -118,16 +118,16 @@ def ingest_batches(db: Database, batches: list[TelemetryBatch], *,
                 filtered = ingest_many(items)
             except PrognosticsError:
                 filtered = [_ingest_one(b, item) for b, item in zip(round_batches, items)]  # names the batch
-            for b, result in zip(round_batches, filtered):
+            prognoses = predict_many([(*physics[b.valve_id], fits[b.valve_id], result.estimate)
+                                      for b, result in zip(round_batches, filtered)])
+            for b, result, prognosis in zip(round_batches, filtered, prognoses):
                 vid = b.valve_id
-                params, tuning = physics[vid]
-                prognosis = {
+                current[vid] = result.estimate
+                computed[vid].append((result.estimate, {
                     "valve_id": vid, "model_version": models[states[vid].valve.model_id].version,
                     "surrogate_version": surrogate_versions[vid],
-                    **predict(params, tuning, fits[vid], result.estimate).as_dict(),  # JSON-ready
-                }
-                current[vid] = result.estimate
-                computed[vid].append((result.estimate, prognosis))
+                    **prognosis.as_dict(),  # JSON-ready
+                }))
         # 3. rows and results in request order
         results: list[dict[str, Any]] = []
         batch_rows: list[dict[str, Any]] = []

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Path
-from fastapi.concurrency import run_in_threadpool
+from fastapi import APIRouter, Path, Request
 
+from app.api.blocking import JSONBytes, run_blocking
 from app.api.deps import DbDep, IngestAccess, RawBody, SettingsDep
 from app.schemas.telemetry import (
     ID_PATTERN, FleetTelemetryIn, FleetTelemetryOut, TelemetryIn, TelemetryLimits, TelemetryOut,
@@ -42,20 +42,21 @@ def _inline(node, ref: str, target):
              responses={409: {"description": "batch not after the last accepted sample"},
                         413: {"description": "body or batch too large"}})
 async def post_valve_telemetry(valve_id: ValveId, _: IngestAccess, settings: SettingsDep, db: DbDep,
-                               body: RawBody) -> dict:
+                               body: RawBody, request: Request) -> JSONBytes:
     def work() -> dict:
         batch = parse_valve_batch(body, valve_id, TelemetryLimits.from_settings(settings))
         (result,) = ingest_batches(db, [batch], valve_loc=("path", "valve_id"))
         return {"accepted": result["accepted"], "duplicate": result["duplicate"],
                 "prognosis": result["prognosis"]}
 
-    return await run_in_threadpool(work)
+    return JSONBytes(await run_blocking(request, work))
 
 
 @router.post("/telemetry", response_model=FleetTelemetryOut, openapi_extra=_body_doc(FleetTelemetryIn),
              responses={409: {"description": "a batch is not after its valve's last accepted sample"},
                         413: {"description": "body or a batch too large"}})
-async def post_fleet_telemetry(_: IngestAccess, settings: SettingsDep, db: DbDep, body: RawBody) -> dict:
+async def post_fleet_telemetry(_: IngestAccess, settings: SettingsDep, db: DbDep, body: RawBody,
+                               request: Request) -> JSONBytes:
     """All batches are validated and applied in one transaction: one bad batch rejects the request."""
 
     def work() -> dict:
@@ -64,4 +65,4 @@ async def post_fleet_telemetry(_: IngestAccess, settings: SettingsDep, db: DbDep
         return {"accepted": sum(r["accepted"] for r in results),
                 "duplicates": sum(1 for r in results if r["duplicate"]), "results": results}
 
-    return await run_in_threadpool(work)
+    return JSONBytes(await run_blocking(request, work))

@@ -1,0 +1,42 @@
+"""Blocking work off the event loop, and pre-encoded JSON responses for the ingestion routes.
+
+Telemetry requests run their parse -> filter -> transaction in one dedicated thread pool
+(``app.state.ingest_executor``, ``Settings.ingest_threads``): ``loop.run_in_executor`` costs
+a few tens of microseconds, where anyio's ``to_thread`` (FastAPI's ``run_in_threadpool``,
+with its capacity limiter and cancel scopes) costs several times that, which is a
+measurable share of a 600-sample request.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any, TypeVar
+
+import orjson
+from fastapi import Request, Response
+
+T = TypeVar("T")
+
+
+def make_executor(threads: int) -> ThreadPoolExecutor:
+    return ThreadPoolExecutor(max_workers=threads, thread_name_prefix="valve-health-ingest")
+
+
+async def run_blocking(request: Request, fn: Callable[[], T]) -> T:
+    """``fn()`` in the app's ingestion pool; its exceptions propagate to the error handlers."""
+    return await asyncio.get_running_loop().run_in_executor(request.app.state.ingest_executor, fn)
+
+
+class JSONBytes(Response):
+    """A JSON response encoded by orjson (numpy arrays and scalars included).
+
+    Routes that return it skip FastAPI's response-model validation; their documents are built
+    by code whose output the tests check against the declared response models.
+    """
+
+    media_type = "application/json"
+
+    def render(self, content: Any) -> bytes:
+        return orjson.dumps(content, option=orjson.OPT_SERIALIZE_NUMPY)
