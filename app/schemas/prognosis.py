@@ -24,6 +24,7 @@ class Quantiles(BaseModel):
 
     mean: float | None
     p05: float | None
+    p10: float | None = None
     p50: float | None
     p95: float | None
 
@@ -45,12 +46,18 @@ class Prognosis(BaseModel):
     moving_fraction: Fraction
     steady_speed: MeanStd = Field(description="rad/s")
     stroke_time_s: float | None
+    max_stroke_time_s: float | None = Field(None, description="stroke time at the end-of-life threshold, s")
     rul_s: Quantiles
     rul_full_motion_s: Quantiles
     eol_usage_s: Quantiles
     converged: bool
-    status: str
+    converged_usage_s: float | None = Field(None, description="usage time at which the filter converged, s")
+    status: str = Field(description="no_data | converging | tracking | end_of_life")
     in_domain: bool | None = None
+    unbounded_fraction: float | None = Field(
+        None, description="share of RUL draws with a non-positive wear rate (capped RUL)")
+    wear_trend_slope: float | None = Field(
+        None, description="learned change of the wear rate with friction, dw_b/db (0: constant wear rate, eq. 26)")
 
 
 class Snapshot(BaseModel):

@@ -312,3 +312,31 @@ def test_fleet_body_shape_errors(fleet, body, loc):
     response = fleet.post(f"{API}/telemetry", json=body)
     assert response.status_code == 422
     assert response.json()["detail"][0]["loc"] == loc
+
+
+# -- the documents the ingestion routes encode themselves ------------------------------------------
+
+def test_ingestion_answers_conform_to_their_response_models(fleet, samples):
+    from app.schemas.telemetry import FleetTelemetryOut, TelemetryOut
+
+    single = fleet.post(f"{API}/valves/v3/telemetry", json=samples.slice(0, 300).body(batch_id="s"))
+    assert single.headers["content-type"] == "application/json"
+    TelemetryOut.model_validate_json(single.content, strict=False)
+    repeat = fleet.post(f"{API}/valves/v3/telemetry", json=samples.slice(0, 300).body(batch_id="s"))
+    assert TelemetryOut.model_validate_json(repeat.content).duplicate is True
+    body = _fleet_body(samples, [("v1", 0, 200, "a"), ("v2", 0, 300, None), ("v1", 200, 400, "a")])
+    out = FleetTelemetryOut.model_validate_json(fleet.post(f"{API}/telemetry", json=body).content)
+    assert [r.duplicate for r in out.results] == [False, False, True]
+    # and what the models declare is what is sent: no field is dropped by validation
+    assert set(single.json()) == set(TelemetryOut.model_fields)
+    assert set(single.json()["prognosis"]) <= set(type(TelemetryOut.model_validate_json(single.content).prognosis).model_fields)
+
+
+def test_ingestion_routes_document_their_body_and_key(client):
+    spec = client.get("/openapi.json").json()
+    for path in (f"{API}/valves/{{valve_id}}/telemetry", f"{API}/telemetry"):
+        op = spec["paths"][path]["post"]
+        assert op["security"] == [{"HTTPBearer": []}], path
+        assert "application/json" in op["requestBody"]["content"], path
+        assert {"200", "401", "403", "409", "413"} <= set(op["responses"]), path
+    assert "HTTPBearer" in spec["components"]["securitySchemes"]

@@ -1,5 +1,5 @@
 """Telemetry ingestion endpoints. Bodies are parsed from raw bytes (orjson + numpy) and the
-filter runs in the threadpool, so large batches never block the event loop."""
+filter runs in the ingestion thread pool, so large batches never block the event loop."""
 
 from __future__ import annotations
 
@@ -8,12 +8,14 @@ from typing import Annotated
 from fastapi import APIRouter, Path, Request
 
 from app.api.blocking import JSONBytes, run_blocking
-from app.api.deps import DbDep, IngestAccess, RawBody, SettingsDep
+from app.api.deps import authorize_request, read_body
+from app.db import Database
 from app.schemas.telemetry import (
     ID_PATTERN, FleetTelemetryIn, FleetTelemetryOut, TelemetryIn, TelemetryLimits, TelemetryOut,
     parse_fleet_batches, parse_valve_batch,
 )
 from app.services.ingestion import ingest_batches
+from app.settings import Settings
 
 router = APIRouter(tags=["telemetry"])
 ValveId = Annotated[str, Path(pattern=ID_PATTERN)]
@@ -37,12 +39,30 @@ def _inline(node, ref: str, target):
     return node
 
 
+# The two ingestion routes take the Request and call the checks themselves (authorize_request,
+# read_body) instead of declaring them as dependencies: FastAPI's dependency resolution costs
+# ~0.7 ms a request, a fifth of a 600-sample batch end to end. They also answer with orjson
+# bytes (JSONBytes) instead of validating the response model; tests check the documents
+# against TelemetryOut / FleetTelemetryOut. The path parameter keeps its pattern.
+_SECURITY = {"security": [{"HTTPBearer": []}]}
+
+
+def _settings(request: Request) -> Settings:
+    return request.app.state.settings
+
+
 @router.post("/valves/{valve_id}/telemetry", response_model=TelemetryOut,
-             openapi_extra=_body_doc(TelemetryIn),
-             responses={409: {"description": "batch not after the last accepted sample"},
+             openapi_extra={**_body_doc(TelemetryIn), **_SECURITY},
+             responses={401: {"description": "missing or unknown API key"},
+                        403: {"description": "the key's role may not ingest"},
+                        409: {"description": "batch not after the last accepted sample"},
                         413: {"description": "body or batch too large"}})
-async def post_valve_telemetry(valve_id: ValveId, _: IngestAccess, settings: SettingsDep, db: DbDep,
-                               body: RawBody, request: Request) -> JSONBytes:
+async def post_valve_telemetry(valve_id: ValveId, request: Request) -> JSONBytes:
+    settings = _settings(request)
+    authorize_request(request, "ingest")
+    body = await read_body(request, settings.max_body_bytes)
+    db: Database = request.app.state.db
+
     def work() -> dict:
         batch = parse_valve_batch(body, valve_id, TelemetryLimits.from_settings(settings))
         (result,) = ingest_batches(db, [batch], valve_loc=("path", "valve_id"))
@@ -52,12 +72,18 @@ async def post_valve_telemetry(valve_id: ValveId, _: IngestAccess, settings: Set
     return JSONBytes(await run_blocking(request, work))
 
 
-@router.post("/telemetry", response_model=FleetTelemetryOut, openapi_extra=_body_doc(FleetTelemetryIn),
-             responses={409: {"description": "a batch is not after its valve's last accepted sample"},
+@router.post("/telemetry", response_model=FleetTelemetryOut,
+             openapi_extra={**_body_doc(FleetTelemetryIn), **_SECURITY},
+             responses={401: {"description": "missing or unknown API key"},
+                        403: {"description": "the key's role may not ingest"},
+                        409: {"description": "a batch is not after its valve's last accepted sample"},
                         413: {"description": "body or a batch too large"}})
-async def post_fleet_telemetry(_: IngestAccess, settings: SettingsDep, db: DbDep, body: RawBody,
-                               request: Request) -> JSONBytes:
+async def post_fleet_telemetry(request: Request) -> JSONBytes:
     """All batches are validated and applied in one transaction: one bad batch rejects the request."""
+    settings = _settings(request)
+    authorize_request(request, "ingest")
+    body = await read_body(request, settings.max_body_bytes)
+    db: Database = request.app.state.db
 
     def work() -> dict:
         batches = parse_fleet_batches(body, TelemetryLimits.from_settings(settings))
