@@ -185,8 +185,17 @@ _THREADS = max(1, os.cpu_count() or 1)
 _POOL = ThreadPoolExecutor(max_workers=_THREADS, thread_name_prefix="prognostics")
 # below this many samples in all, handing the loops to threads costs more than it saves
 _PARALLEL_MIN_SAMPLES = 20_000
-# below this many valves, predictions run in the caller's thread (one takes ~0.1 ms)
-_PARALLEL_MIN_PREDICTIONS = 16
+
+
+def _each(fn, works: list[_Work]) -> list:
+    """``[fn(w) for w in works]``, spread over the pool when the batches are large enough in
+    all: one contiguous share of the works per thread (one hand-off per thread, not per
+    batch; GIL hand-offs cost more than a small batch's Python work)."""
+    if len(works) < 2 or sum(wk.t.size for wk in works) < _PARALLEL_MIN_SAMPLES:
+        return [fn(wk) for wk in works]
+    bounds = np.linspace(0, len(works), _THREADS + 1).astype(int)
+    parts = _POOL.map(lambda k: [fn(works[i]) for i in range(bounds[k], bounds[k + 1])], range(_THREADS))
+    return [r for part in parts for r in part]
 
 
 def ingest_many(batches: Sequence[tuple[ValveParams, FilterTuning, ValveEstimate, np.ndarray, np.ndarray,
@@ -198,31 +207,28 @@ def ingest_many(batches: Sequence[tuple[ValveParams, FilterTuning, ValveEstimate
     filtering starts.
     """
     works = [_prepare(*item) for item in batches]
-    if len(works) > 1 and sum(wk.t.size for wk in works) >= _PARALLEL_MIN_SAMPLES:
-        works = _chunked(_filter, works)
-    else:
-        works = [_filter(wk) for wk in works]
-    return [_finish(wk) for wk in works]
+    return _each(lambda wk: _finish(_filter(wk)), works)
 
 
-def predict_many(items: Sequence[tuple[ValveParams, FilterTuning, SurrogateFit | None, ValveEstimate]]
-                 ) -> list[Prognosis]:
-    """``predict`` for many valves, spread over all cores (the draw loop releases the GIL).
+def ingest_and_predict_many(
+        items: Sequence[tuple[ValveParams, FilterTuning, SurrogateFit | None, ValveEstimate, np.ndarray,
+                              np.ndarray, np.ndarray]]) -> list[tuple[IngestResult, Prognosis]]:
+    """``ingest`` then ``predict`` for batches of *different* valves (what the service does with
+    every batch), each valve's filter loop and RUL draws on one thread of the pool, so the
+    compiled parts of both run on all cores while the other thread does its Python work.
 
-    Each item is (params, tuning, surrogate, estimate); the results are in the same order and
-    equal ``predict`` of each item.
+    Each item is (params, tuning, surrogate, estimate, t_s, command_ma, position_deg); results
+    are (ingest result, prognosis of its new estimate), in order. Validation errors are raised
+    before any filtering starts.
     """
-    if len(items) >= _PARALLEL_MIN_PREDICTIONS:
-        return _chunked(lambda item: predict(*item), items)
-    return [predict(*item) for item in items]
+    works = [_prepare(p, tu, est, t, u, y) for p, tu, _, est, t, u, y in items]
+    surrogates = {id(wk): item[2] for wk, item in zip(works, items)}
 
+    def one(wk: _Work) -> tuple[IngestResult, Prognosis]:
+        result = _finish(_filter(wk))
+        return result, predict(wk.params, wk.tuning, surrogates[id(wk)], result.estimate)
 
-def _chunked(fn, items: Sequence) -> list:
-    """``[fn(item) for item in items]`` with one contiguous share of the items per pool thread
-    (one hand-off per thread, not per item: the GIL hand-offs cost more than small items)."""
-    bounds = np.linspace(0, len(items), _THREADS + 1).astype(int)
-    parts = _POOL.map(lambda k: [fn(items[i]) for i in range(bounds[k], bounds[k + 1])], range(_THREADS))
-    return [r for part in parts for r in part]
+    return _each(one, works)
 
 
 @dataclass(frozen=True, slots=True)

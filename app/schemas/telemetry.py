@@ -5,6 +5,7 @@ the field, the sample index and the problem."""
 from __future__ import annotations
 
 import re
+from itertools import chain
 from dataclasses import dataclass
 from typing import Any
 
@@ -191,8 +192,63 @@ def parse_fleet_batches(body: bytes, limits: TelemetryLimits) -> list[TelemetryB
         raise PayloadTooLarge(
             f"batches has {len(batches)} entries; a request holds at most {limits.max_batches}",
             loc=("body", "batches"))
+    parsed = _valid_fleet(batches, limits)
+    if parsed is not None:
+        return parsed
+    # something is wrong: validate batch by batch, which names the first problem exactly
     return [_batch(item, ("body", "batches", i), limits, valve_id=None)
             for i, item in enumerate(batches)]
+
+
+def _valid_fleet(batches: list[Any], limits: TelemetryLimits) -> list[TelemetryBatch] | None:
+    """The batches of a valid fleet request with the array checks done once over all batches
+    (a few numpy calls instead of a dozen per batch); None if any check fails."""
+    lengths = []
+    for item in batches:
+        if not isinstance(item, dict) or not set(item) <= FLEET_BATCH_FIELDS:
+            return None
+        valve_id, batch_id = item.get("valve_id"), item.get("batch_id")
+        if not isinstance(valve_id, str) or not _ID_RE.match(valve_id):
+            return None
+        if batch_id is not None and (not isinstance(batch_id, str)
+                                     or not 1 <= len(batch_id) <= MAX_BATCH_ID_LENGTH):
+            return None
+        n = None
+        for field in ARRAY_FIELDS:
+            value = item.get(field)
+            if not isinstance(value, list) or not 1 <= len(value) <= limits.max_samples:
+                return None
+            if n is not None and len(value) != n:
+                return None
+            n = len(value)
+        lengths.append(n)
+    arrays = {}
+    for field in ARRAY_FIELDS:
+        values = list(chain.from_iterable(item[field] for item in batches))
+        if not set(map(type, values)) <= _NUMBER_TYPES:
+            return None
+        try:
+            array = np.array(values, dtype=np.float64)
+        except OverflowError:
+            return None
+        if not np.isfinite(array).all():
+            return None
+        arrays[field] = array
+    ends = np.cumsum(lengths)
+    steps = np.diff(arrays["t"])
+    steps[ends[:-1] - 1] = 1.0  # a batch's first sample need not follow the previous batch's last
+    if steps.size and not (steps > 0).all():
+        return None
+    u, y = arrays["command_ma"], arrays["position_deg"]
+    if ((u < limits.command_ma_min) | (u > limits.command_ma_max)).any():
+        return None
+    if ((y < limits.position_deg_min) | (y > limits.position_deg_max)).any():
+        return None
+    cuts = ends[:-1]
+    columns = [np.split(arrays[f], cuts) for f in ARRAY_FIELDS]
+    return [TelemetryBatch(valve_id=item["valve_id"], batch_id=item.get("batch_id"), t_s=t,
+                           command_ma=c, position_deg=p, loc=("body", "batches", i))
+            for i, (item, t, c, p) in enumerate(zip(batches, *columns))]
 
 
 # -- documentation-only models (the endpoints parse the raw body with the functions above) --------

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from prognostics import PrognosticsError, ValveEstimate, ingest, ingest_many, initial_estimate, predict_many
+from prognostics import PrognosticsError, ValveEstimate, ingest, ingest_and_predict_many, initial_estimate
 
 from app.db import Database
 from app.errors import InvalidInput, NotFound, StaleBatch
@@ -97,7 +97,7 @@ def ingest_batches(db: Database, batches: list[TelemetryBatch], *,
                 seen.add(key)
             plan.append((b, False))
         # 2. filter and predict: round k takes the k-th new batch of every valve, so the
-        #    filter loops of different valves run side by side on all cores (ingest_many)
+        #    filter loops and RUL draws of different valves run side by side on all cores
         chains: dict[str, list[TelemetryBatch]] = {}
         for b, duplicate in plan:
             if not duplicate:
@@ -112,15 +112,15 @@ def ingest_batches(db: Database, batches: list[TelemetryBatch], *,
         computed: dict[str, list[tuple[ValveEstimate, dict[str, Any]]]] = {vid: [] for vid in chains}
         for k in range(max((len(c) for c in chains.values()), default=0)):
             round_batches = [c[k] for c in chains.values() if len(c) > k]
-            items = [(*physics[b.valve_id], current[b.valve_id], b.t_s, b.command_ma, b.position_deg)
-                     for b in round_batches]
+            items = [(*physics[b.valve_id], fits[b.valve_id], current[b.valve_id], b.t_s, b.command_ma,
+                      b.position_deg) for b in round_batches]
             try:
-                filtered = ingest_many(items)
+                done = ingest_and_predict_many(items)
             except PrognosticsError:
-                filtered = [_ingest_one(b, item) for b, item in zip(round_batches, items)]  # names the batch
-            prognoses = predict_many([(*physics[b.valve_id], fits[b.valve_id], result.estimate)
-                                      for b, result in zip(round_batches, filtered)])
-            for b, result, prognosis in zip(round_batches, filtered, prognoses):
+                for b, (params, tuning, _, *rest) in zip(round_batches, items):
+                    _ingest_one(b, (params, tuning, *rest))  # raises, naming the batch
+                raise
+            for b, (result, prognosis) in zip(round_batches, done):
                 vid = b.valve_id
                 current[vid] = result.estimate
                 computed[vid].append((result.estimate, {

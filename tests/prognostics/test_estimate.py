@@ -14,6 +14,7 @@ from prognostics import (
     ValveParams,
     fit_surrogate,
     ingest,
+    ingest_and_predict_many,
     ingest_many,
     initial_estimate,
     predict,
@@ -143,3 +144,23 @@ def test_ingest_many_equals_ingest_of_each_valve():
         ests = [r.estimate for r in many]
     with pytest.raises(TelemetryError, match="position_deg"):
         ingest_many([(P, T, ests[0], np.array([1e9]), np.array([4.0]), np.array([np.nan]))])
+
+
+def test_ingest_and_predict_many_equals_ingest_then_predict():
+    fit = fit_surrogate(P)
+    sims = [simulate(Scenario(f"p{i}", 1e-3 * (i + 1), 0.0, (1.0, 0.6, 0.4, 0.8)[i]), P,
+                     rng=np.random.default_rng(40 + i)) for i in range(4)]
+    ests = [initial_estimate(P, T) for _ in sims]
+    for k in (0, 6_000):  # 24,000 samples per round: the threaded path
+        items = [(P, T, fit if i % 2 else None, e, s.telemetry.t_s[k:k + 6_000],
+                  s.telemetry.command_ma[k:k + 6_000], s.telemetry.position_deg[k:k + 6_000])
+                 for i, (e, s) in enumerate(zip(ests, sims))]
+        many = ingest_and_predict_many(items)
+        for (result, prognosis), (p, tu, sur, e, t, u, y) in zip(many, items, strict=True):
+            alone = ingest(p, tu, e, t, u, y)
+            assert_same(result.estimate, alone.estimate)
+            assert prognosis == predict(p, tu, sur, alone.estimate)
+        ests = [r.estimate for r, _ in many]
+    with pytest.raises(TelemetryError, match="t_s"):
+        ingest_and_predict_many([(P, T, None, ests[0], np.array([1.0, 1.0]), np.array([4.0, 4.0]),
+                                  np.array([0.0, 0.0]))])
