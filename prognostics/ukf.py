@@ -168,8 +168,10 @@ class FilterState:
 
 @njit(cache=True, fastmath=FASTMATH)
 def cholesky_lower(a, out):
-    """Lower Cholesky factor of a small SPD matrix into ``out``; False if not positive definite."""
-    n = a.shape[0]
+    """Lower Cholesky factor of an (N_STATE, N_STATE) SPD matrix into ``out``; False if not
+    positive definite. (The compiled kernels take their sizes from N_STATE, a compile-time
+    constant, so that the small loops are unrolled.)"""
+    n = N_STATE
     for i in range(n):
         for j in range(n):
             out[i, j] = 0.0
@@ -221,7 +223,7 @@ def sigma_points(x, p, lam, out, work):
 
     The columns of sqrt(n + lambda) * chol(p) are the offsets (work (n, n) holds chol(p)).
     """
-    n = x.shape[0]
+    n = N_STATE
     if not cholesky_lower(p, work):
         return False
     scale = math.sqrt(n + lam)
@@ -245,8 +247,8 @@ def unscented_update(x, p, q, sig_f, z_deg, r_var, wm, wc, pxz):
     linear in theta, so both are read off the first row of the points' covariance. ``sig_f``
     is overwritten with the deviations from the mean; pxz (n,) is scratch.
     """
-    n = x.shape[0]
-    m = sig_f.shape[0]
+    n = N_STATE
+    m = 2 * N_STATE + 1
     for j in range(n):
         s = 0.0
         for i in range(m):
@@ -287,7 +289,8 @@ def ukf_step(x, p, q, theta_d, z_deg, r_var, dt, n_sub, model, lam, wm, wc, sig,
     if not ok:
         repair_covariance(p)
         sigma_points(x, p, lam, sig, work)
-    for i in range(sig.shape[0]):
+    # the points along the last Cholesky column (n and 2n) differ from the centre only in w_b
+    for i in range(2 * N_STATE + 1):
         lumped_transition(sig[i], theta_d, dt, n_sub, model, sig_f[i])
     unscented_update(x, p, q, sig_f, z_deg, r_var, wm, wc, vec)
     return ok
@@ -302,7 +305,9 @@ def run_filter(x, p, log_rho, converged, t_prev, u_prev, t, theta_d, z_deg, mode
     (t[k-1], t[k]] is the one logged at t[k-1] (``u_prev`` carries it across batches).
     ``dt_out[k]`` is the usage time ending at sample k (0 after a gap or at the start).
     """
-    n_state = x.shape[0]
+    n_state = N_STATE
+    if x.shape[0] != N_STATE or p.shape[0] != N_STATE or p.shape[1] != N_STATE:
+        raise ValueError("run_filter: the lumped model has 4 states")
     m = 2 * n_state + 1
     sig = np.empty((m, n_state))
     sig_f = np.empty((m, n_state))
