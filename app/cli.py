@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import logging
 import signal
 import sys
@@ -34,6 +35,11 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     logging.getLogger("valve_health").info("compiled kernels ready in %.1f s", warm_up())
     app = create_app(settings, start_worker=not args.no_worker)
+    # Everything loaded so far (libraries, compiled kernels, the app) lives as long as the
+    # process: keep it out of the cyclic collector's full passes, which otherwise walk it
+    # every few large requests (tens of ms each).
+    gc.collect()
+    gc.freeze()
     uvicorn.run(app, host=settings.host, port=settings.port, log_level=args.log_level)
     return 0
 

@@ -61,12 +61,8 @@ def main(argv: list[str] | None = None) -> int:
 
         with console.status("service figures") as status:
             results["service"] = service.run(args.database, fleet_valves=args.valves,
-                                             note=lambda s: status.update(f"service: {s}"))
-        with console.status("reference again (the machine's speed drifts)"):
-            again = core.reference_again()
-        results["reference_steps_per_s_after"] = again
-        # the end-to-end ratios use the mean of the reference before and after them
-        reference = 0.5 * (reference + again)
+                                             note=lambda s: status.update(f"service: {s}"),
+                                             reference=core.reference_meter())
     results["reference_steps_per_s"] = reference
 
     table = Table(title=f"valve-health benchmark (reference: filterpy 1.4.5 UKF loop, {reference:,.0f} steps/s)")
@@ -78,17 +74,17 @@ def main(argv: list[str] | None = None) -> int:
         if r is default:
             verdicts["core"] = ok
         table.add_row(f"core filter, one valve ({label})", f"{r['steps_per_s']:,.0f} steps/s",
-                      f"{r['reference_steps_per_s']:,.0f}", f"{r['ratio']:.0f}x", ">= 100x", "yes" if ok else "no")
+                      f"{r['reference_steps_per_s']:,.0f}",
+                      f"{r['ratio']:.0f}x ({r['ratio_min']:.0f}-{r['ratio_max']:.0f})", ">= 100x", "yes" if ok else "no")
     svc = results.get("service")
     if svc:
         for key, label in (("single_valve", "one valve, 600-sample batches over HTTP"),
                            ("fleet", "POST /telemetry, 200 valves x 300 samples")):
-            rate = svc[key]["samples_per_s"]
-            ratio = rate / reference
+            r = svc[key]  # the ratio is the median over rounds, each against its own reference run
             target = TARGETS[key][1]
-            svc[key]["ratio"] = ratio
-            verdicts[key] = ratio >= target
-            table.add_row(label, f"{rate:,.0f} samples/s", f"{reference:,.0f}", f"{ratio:.0f}x", f">= {target:.0f}x",
+            verdicts[key] = r["ratio"] >= target
+            table.add_row(label, f"{r['samples_per_s']:,.0f} samples/s", f"{r['reference_steps_per_s']:,.0f}",
+                          f"{r['ratio']:.0f}x ({r['ratio_min']:.0f}-{r['ratio_max']:.0f})", f">= {target:.0f}x",
                           "yes" if verdicts[key] else "no")
         for key, label in (("get_prognosis", f"GET /valves/{{id}}/prognosis, {args.valves:,} valves"),
                            ("list_valves", f"GET /valves?sort=rul&limit=100, {args.valves:,} valves")):

@@ -4,6 +4,7 @@ on the same lumped model, sigma points, substeps and telemetry."""
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
@@ -24,6 +25,7 @@ class _Reference:
     """filterpy 1.4.5's UKF loop: one Python call of the compiled transition per sigma point."""
 
     def __init__(self, tel: Telemetry, params: ValveParams, tuning: FilterTuning):
+        self.args = (tel, params, tuning)
         model = params.model_vector()
         dt = float(tel.t_s[1] - tel.t_s[0])
         n_sub = substeps_for(dt, tuning.max_substep_s)
@@ -48,6 +50,8 @@ class _Reference:
         self.k = 0
 
     def steps_per_s(self, steps: int) -> float:
+        if self.k + steps >= self.z.size:  # out of telemetry: start over from the first sample
+            self.__init__(*self.args)
         started = time.perf_counter()
         for _ in range(steps):
             self.k += 1
@@ -71,10 +75,11 @@ def _compiled_once(tel: Telemetry, params: ValveParams, tuning: FilterTuning, n:
     return n / (time.perf_counter() - started)
 
 
-def reference_again() -> float:
-    """The default configuration's reference rate, measured again."""
-    params = ValveParams()
-    return reference_steps_per_s(telemetry(1500.0), params, FilterTuning(), steps=1000)
+def reference_meter() -> Callable[[], float]:
+    """The default configuration's reference: each call measures 1000 more steps (steps/s)."""
+    ref = _Reference(telemetry(1500.0), ValveParams(), FilterTuning())
+    ref.steps_per_s(200)  # warm
+    return lambda: ref.steps_per_s(1000)
 
 
 def run(progress=None, rounds: int = 9) -> dict:

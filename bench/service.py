@@ -2,9 +2,15 @@
 driven over HTTP from this process.
 
 - one valve, batches of 600 samples, one request at a time (samples/s)
-- the fleet endpoint, 200 valves x 300 samples per request (samples/s)
+- the fleet endpoint, 200 valves x 300 samples per request, one request at a time (samples/s)
 - GET /valves/{id}/prognosis and GET /valves?sort=rul with 10,000 valves registered (p50/p99)
 - the server's resident memory while 10,000 valves stream (MB, first and last reading)
+
+The timed POSTs go out the way a data logger sends them: bodies encoded beforehand, one
+keep-alive connection of the standard library's ``http.client`` (httpx, used for set-up, adds
+~0.7 ms of its own per request on this machine, a fifth of a 600-sample request). The
+reference filter (``bench.core``) runs between rounds of requests, so that each ratio compares
+rates measured within the same minute: this host's speed drifts by up to 2x.
 """
 
 from __future__ import annotations
@@ -19,6 +25,8 @@ import time
 from collections.abc import Callable
 from contextlib import contextmanager
 from pathlib import Path
+
+import http.client
 
 import httpx
 import numpy as np
@@ -108,12 +116,55 @@ def _setup(client: httpx.Client, valve_ids: list[str]) -> None:
         client.put(f"{API}/valves/{vid}", json={"model_id": "bench", "site": f"site-{hash(vid) % 8}"}).raise_for_status()
 
 
+class Logger:
+    """One keep-alive connection that POSTs pre-encoded JSON bodies."""
+
+    def __init__(self, base: str) -> None:
+        host, port = base.removeprefix("http://").split(":")
+        self.connection = http.client.HTTPConnection(host, int(port), timeout=300)
+
+    def post(self, path: str, body: bytes) -> bytes:
+        self.connection.request("POST", path, body=body, headers={"content-type": "application/json"})
+        response = self.connection.getresponse()
+        data = response.read()
+        if response.status != 200:
+            raise RuntimeError(f"POST {path}: {response.status} {data[:500]!r}")
+        return data
+
+    def close(self) -> None:
+        self.connection.close()
+
+
+def _rounds(reference: Callable[[], float], requests: list[Callable[[], int]], per_round: int) -> dict:
+    """Run ``requests`` (each returns the samples it sent) in rounds of ``per_round``, the
+    reference measured before each round; ratios are per round, their median is the figure."""
+    rates, refs, ratios, sent_all, time_all = [], [], [], 0, 0.0
+    for start in range(0, len(requests), per_round):
+        ref = reference()
+        sent, started = 0, time.perf_counter()
+        for request in requests[start:start + per_round]:
+            sent += request()
+        elapsed = time.perf_counter() - started
+        rates.append(sent / elapsed)
+        refs.append(ref)
+        ratios.append(sent / elapsed / ref)
+        sent_all += sent
+        time_all += elapsed
+    return {"samples_per_s": sent_all / time_all, "samples_per_s_median_round": float(np.median(rates)),
+            "reference_steps_per_s": float(np.median(refs)), "ratio": float(np.median(ratios)),
+            "ratio_min": float(min(ratios)), "ratio_max": float(max(ratios)), "requests": len(requests),
+            "rounds": len(ratios)}
+
+
 def _percentiles(samples: list[float]) -> dict:
     a = np.asarray(samples) * 1e3
     return {"p50_ms": float(np.percentile(a, 50)), "p99_ms": float(np.percentile(a, 99)), "n": int(a.size)}
 
 
-def run(database_url: str | None = None, *, fleet_valves: int = 10_000, note: Callable[[str], None] = print) -> dict:
+def run(database_url: str | None = None, *, fleet_valves: int = 10_000, note: Callable[[str], None] = print,
+        reference: Callable[[], float]) -> dict:
+    """The service figures; ``reference()`` measures the reference filter's steps/s (it is
+    called between rounds of requests)."""
     tmp = tempfile.mkdtemp(prefix="valve-health-bench-")
     url = database_url or f"sqlite:///{tmp}/bench.db"
     results: dict = {"database": url.split("://")[0]}
@@ -126,17 +177,22 @@ def run(database_url: str | None = None, *, fleet_valves: int = 10_000, note: Ca
 
             note("one valve, batches of 600 samples")
             stream = streams[0]
-            n_req = 40
-            bodies = [orjson.dumps(_batch(stream, 600 * k, 600, 0.0)) for k in range(n_req + 1)]
-            headers = {"content-type": "application/json"}
+            n_req = 200
+            per_stream = (len(stream["t"]) - 1) // 600
+            bodies = [orjson.dumps(_batch(stream, 600 * (k % per_stream), 600, 3600.0 * (k // per_stream)))
+                      for k in range(n_req + 1)]
+            logger = Logger(base)
+            single_path = f"{API}/valves/{ids[0]}/telemetry"
             first = time.perf_counter()
-            client.post(f"{API}/valves/{ids[0]}/telemetry", content=bodies[0], headers=headers).raise_for_status()
+            logger.post(single_path, bodies[0])
             results["startup"] = {"ready_s": STARTUP["ready_s"], "first_batch_ms": (time.perf_counter() - first) * 1e3}
-            started = time.perf_counter()
-            for body in bodies[1:]:  # bodies are encoded beforehand: the logger's work is not timed
-                client.post(f"{API}/valves/{ids[0]}/telemetry", content=body, headers=headers).raise_for_status()
-            elapsed = time.perf_counter() - started
-            results["single_valve"] = {"samples_per_s": n_req * 600 / elapsed, "requests": n_req}
+            queue = iter(bodies[1:])
+
+            def single() -> int:
+                logger.post(single_path, next(queue))
+                return 600
+
+            results["single_valve"] = _rounds(reference, [single] * n_req, per_round=20)
 
             note("fleet endpoint, 200 valves x 300 samples per request")
             per_req, n_samp = 200, 300
@@ -153,16 +209,14 @@ def run(database_url: str | None = None, *, fleet_valves: int = 10_000, note: Ca
 
             # every valve gets a first batch (also gives all 10,000 a prognosis for the GETs)
             groups = [ids[i:i + per_req] for i in range(1, len(ids), per_req)]
-            timings, sent = [], 0
-            bodies = [fleet_request(g) for g in groups]
-            for body in bodies:
-                started = time.perf_counter()
-                r = client.post(f"{API}/telemetry", content=body, headers={"content-type": "application/json"})
-                r.raise_for_status()
-                timings.append(time.perf_counter() - started)
-                sent += per_req * n_samp
+            fleet_bodies = iter([fleet_request(g) for g in groups])
+
+            def fleet() -> int:
+                logger.post(f"{API}/telemetry", next(fleet_bodies))
                 rss.append(rss_mb(pid))
-            results["fleet"] = {"samples_per_s": sent / sum(timings), "requests": len(timings),
+                return per_req * n_samp
+
+            results["fleet"] = {**_rounds(reference, [fleet] * len(groups), per_round=5),
                                 "valves_per_request": per_req, "samples_per_batch": n_samp}
 
             note("prognosis and fleet-page latency with 10,000 valves")
@@ -182,9 +236,9 @@ def run(database_url: str | None = None, *, fleet_valves: int = 10_000, note: Ca
 
             note("memory while the fleet keeps streaming")
             for g in groups * 2:
-                client.post(f"{API}/telemetry", content=fleet_request(g),
-                            headers={"content-type": "application/json"}).raise_for_status()
+                logger.post(f"{API}/telemetry", fleet_request(g))
                 rss.append(rss_mb(pid))
+            logger.close()
             results["rss_mb"] = {"start": rss[0], "after_first_pass": rss[len(groups)], "end": rss[-1],
                                  "max": max(rss)}
     finally:

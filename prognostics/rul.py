@@ -72,12 +72,13 @@ def _trend_life(b, w, slope, k, r, vu, b_eol, nodes, weights):
     if w <= 0.0 or w + slope * (b_eol - lo) <= 0.0:
         return math.inf
     half = 0.5 * (b_eol - lo)
+    k2 = k * k
     acc = 0.0
     for i in range(nodes.shape[0]):
         x = lo + half * (1.0 + nodes[i])
-        omega = vu * k / (k * k + x * r)
-        acc += weights[i] / ((w + slope * (x - lo)) * x * omega * omega)
-    return half * acc
+        c = k2 + x * r  # 1 / (x omega_ss(x)^2) = (k^2 + x R)^2 / (x Vu^2 k^2)
+        acc += weights[i] * c * c / ((w + slope * (x - lo)) * x)
+    return half * acc / (vu * vu * k2)
 
 
 @njit(cache=True)
