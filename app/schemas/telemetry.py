@@ -5,12 +5,12 @@ the field, the sample index and the problem."""
 from __future__ import annotations
 
 import re
-from itertools import chain
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import orjson
+import simdjson
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.errors import InvalidInput, Loc, PayloadTooLarge
@@ -171,11 +171,17 @@ def _batch(obj: Any, loc: Loc, limits: TelemetryLimits, *, valve_id: str | None)
 
 def parse_valve_batch(body: bytes, valve_id: str, limits: TelemetryLimits) -> TelemetryBatch:
     """Body of ``POST /valves/{valve_id}/telemetry``."""
+    fast = _fast_batches(body, limits, valve_id=valve_id)
+    if fast is not None:
+        return fast[0]
     return _batch(_loads(body), ("body",), limits, valve_id=valve_id)
 
 
 def parse_fleet_batches(body: bytes, limits: TelemetryLimits) -> list[TelemetryBatch]:
     """Body of ``POST /telemetry``: ``{"batches": [...]}``; every batch is validated."""
+    fast = _fast_batches(body, limits, valve_id=None)
+    if fast is not None:
+        return fast
     obj = _loads(body)
     if not isinstance(obj, dict) or "batches" not in obj:
         raise InvalidInput('the body must be a JSON object {"batches": [...]}', loc=("body",),
@@ -192,63 +198,85 @@ def parse_fleet_batches(body: bytes, limits: TelemetryLimits) -> list[TelemetryB
         raise PayloadTooLarge(
             f"batches has {len(batches)} entries; a request holds at most {limits.max_batches}",
             loc=("body", "batches"))
-    parsed = _valid_fleet(batches, limits)
-    if parsed is not None:
-        return parsed
-    # something is wrong: validate batch by batch, which names the first problem exactly
     return [_batch(item, ("body", "batches", i), limits, valve_id=None)
             for i, item in enumerate(batches)]
 
 
-def _valid_fleet(batches: list[Any], limits: TelemetryLimits) -> list[TelemetryBatch] | None:
-    """The batches of a valid fleet request with the array checks done once over all batches
-    (a few numpy calls instead of a dozen per batch); None if any check fails."""
-    lengths = []
-    for item in batches:
-        if not isinstance(item, dict) or not set(item) <= FLEET_BATCH_FIELDS:
+# -- the fast path for valid bodies -----------------------------------------------------------------
+#
+# simdjson parses the body and copies each numeric array straight into a float64 buffer, with no
+# Python float per sample (orjson + np.array spends ~3x as long on a 60,000-sample request).
+# Every check of ``_batch`` is then made once over all batches with a few numpy calls. Whatever
+# is not plainly valid (anything simdjson or a check refuses, duplicate keys, nested arrays)
+# returns None, and the body goes through the batch-by-batch path above, which reports the
+# first problem exactly; tests hold the two paths to the same outcome on every input.
+
+
+def _fast_batches(body: bytes, limits: TelemetryLimits, *, valve_id: str | None) -> list[TelemetryBatch] | None:
+    if body.startswith(b"\xef\xbb\xbf"):  # simdjson skips a byte-order mark; JSON (and orjson) do not
+        return None
+    try:
+        doc = simdjson.Parser().parse(body)  # a parser per call: parsers are not thread-safe
+    except (ValueError, RuntimeError, TypeError):
+        return None
+    if valve_id is None:
+        if not isinstance(doc, simdjson.Object) or list(doc.keys()) != ["batches"]:
             return None
-        valve_id, batch_id = item.get("valve_id"), item.get("batch_id")
-        if not isinstance(valve_id, str) or not _ID_RE.match(valve_id):
+        items = doc["batches"]
+        if not isinstance(items, simdjson.Array) or not 1 <= len(items) <= limits.max_batches:
             return None
-        if batch_id is not None and (not isinstance(batch_id, str)
-                                     or not 1 <= len(batch_id) <= MAX_BATCH_ID_LENGTH):
-            return None
-        n = None
-        for field in ARRAY_FIELDS:
-            value = item.get(field)
-            if not isinstance(value, list) or not 1 <= len(value) <= limits.max_samples:
+        allowed, expected_brackets = FLEET_BATCH_FIELDS, 1 + len(ARRAY_FIELDS) * len(items)
+    else:
+        items, allowed, expected_brackets = [doc], BATCH_FIELDS, len(ARRAY_FIELDS)
+    rows = []
+    try:
+        for item in items:
+            if not isinstance(item, simdjson.Object):
                 return None
-            if n is not None and len(value) != n:
+            keys = list(item.keys())
+            if len(keys) != len(set(keys)) or not set(keys) <= allowed:
                 return None
-            n = len(value)
-        lengths.append(n)
-    arrays = {}
-    for field in ARRAY_FIELDS:
-        values = list(chain.from_iterable(item[field] for item in batches))
-        if not set(map(type, values)) <= _NUMBER_TYPES:
-            return None
-        try:
-            array = np.array(values, dtype=np.float64)
-        except OverflowError:
-            return None
-        if not np.isfinite(array).all():
-            return None
-        arrays[field] = array
-    ends = np.cumsum(lengths)
-    steps = np.diff(arrays["t"])
+            vid = valve_id if valve_id is not None else item.get("valve_id")
+            if not isinstance(vid, str) or not _ID_RE.match(vid):
+                return None
+            batch_id = item.get("batch_id")
+            if batch_id is not None:
+                if not isinstance(batch_id, str) or not 1 <= len(batch_id) <= MAX_BATCH_ID_LENGTH:
+                    return None
+                expected_brackets += batch_id.count("[")
+            columns = []
+            for field in ARRAY_FIELDS:
+                value = item.get(field)
+                if not isinstance(value, simdjson.Array) or not 1 <= len(value) <= limits.max_samples:
+                    return None
+                column = np.frombuffer(value.as_buffer(of_type="d"), dtype=np.float64)
+                if column.size != len(value):
+                    return None
+                columns.append(column)
+            if not columns[0].size == columns[1].size == columns[2].size:
+                return None
+            rows.append((vid, batch_id, columns))
+    except (TypeError, ValueError, RuntimeError):  # a column that is not all numbers
+        return None
+    # as_buffer flattens nested arrays: accept only when the body has no '[' but the known ones
+    if body.count(b"[") != expected_brackets:
+        return None
+    t, u, y = (np.concatenate([r[2][k] for r in rows]) for k in range(3))
+    ends = np.cumsum([r[2][0].size for r in rows])
+    if not (np.isfinite(t).all() and np.isfinite(u).all() and np.isfinite(y).all()):
+        return None
+    steps = np.diff(t)
     steps[ends[:-1] - 1] = 1.0  # a batch's first sample need not follow the previous batch's last
     if steps.size and not (steps > 0).all():
         return None
-    u, y = arrays["command_ma"], arrays["position_deg"]
     if ((u < limits.command_ma_min) | (u > limits.command_ma_max)).any():
         return None
     if ((y < limits.position_deg_min) | (y > limits.position_deg_max)).any():
         return None
-    cuts = ends[:-1]
-    columns = [np.split(arrays[f], cuts) for f in ARRAY_FIELDS]
-    return [TelemetryBatch(valve_id=item["valve_id"], batch_id=item.get("batch_id"), t_s=t,
-                           command_ma=c, position_deg=p, loc=("body", "batches", i))
-            for i, (item, t, c, p) in enumerate(zip(batches, *columns))]
+    locs = [("body",)] if valve_id is not None else [("body", "batches", i) for i in range(len(rows))]
+    return [TelemetryBatch(valve_id=vid, batch_id=batch_id, t_s=cols[0], command_ma=cols[1],
+                           position_deg=cols[2], loc=loc)
+            for (vid, batch_id, cols), loc in zip(rows, locs)]
 
 
 # -- documentation-only models (the endpoints parse the raw body with the functions above) --------

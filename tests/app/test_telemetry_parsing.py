@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from app.errors import ServiceError
-from app.schemas.telemetry import TelemetryLimits, _batch, parse_fleet_batches
+from app.schemas.telemetry import TelemetryLimits, _batch, _loads, parse_fleet_batches, parse_valve_batch
 
 LIMITS = TelemetryLimits(max_samples=50)
 
@@ -102,3 +102,66 @@ def test_fleet_batches_are_separate_arrays_of_the_right_lengths():
     with pytest.raises(ServiceError):
         parse_fleet_batches(orjson.dumps({"batches": [{"valve_id": "v", "t": [1.0, 1.0], "command_ma": [4.0, 4.0],
                                                        "position_deg": [0.0, 0.0]}]}), LIMITS)
+
+
+GOOD = b'{"t": [1, 2.5, 3], "command_ma": [4, 5.5, 20], "position_deg": [0.0, -0.0, 90]'
+RAW = {
+    "plain": GOOD + b'}',
+    "batch id": GOOD + b', "batch_id": "a[b]"}',
+    "escaped bracket in batch id": GOOD + b', "batch_id": "a\\u005b"}',
+    "null batch id": GOOD + b', "batch_id": null}',
+    "nested array": b'{"t": [[1], 2.5, 3], "command_ma": [4, 5.5, 20], "position_deg": [0.0, 1.0, 90]}',
+    "nested at the end": b'{"t": [1, 2.5, [3]], "command_ma": [4, 5.5, 20], "position_deg": [0.0, 1.0, 90]}',
+    "duplicate key": GOOD + b', "t": [7, 8, 9]}',
+    "duplicate batch id key": GOOD + b', "batch_id": "x", "batch_id": "y"}',
+    "byte-order mark": b"\xef\xbb\xbf" + GOOD + b'}',
+    "big integer": b'{"t": [1, 2, 123456789012345678901234567890], "command_ma": [4, 5, 6], "position_deg": [0, 1, 2]}',
+    "uint64": b'{"t": [1, 2, 18446744073709551615], "command_ma": [4, 5, 6], "position_deg": [0, 1, 2]}',
+    "overflowing float": b'{"t": [1, 2, 1e400], "command_ma": [4, 5, 6], "position_deg": [0, 1, 2]}',
+    "null sample": b'{"t": [1, 2, null], "command_ma": [4, 5, 6], "position_deg": [0, 1, 2]}',
+    "lone surrogate": GOOD + b', "batch_id": "\\ud800"}',
+    "trailing comma": b'{"t": [1, 2,], "command_ma": [4, 5], "position_deg": [0, 1]}',
+    "trailing garbage": GOOD + b'} x',
+    "not an object": b'[1, 2, 3]',
+    "empty": b'',
+}
+
+
+def _single_reference(raw: bytes):
+    return [_batch(_loads(raw), ("body",), LIMITS, valve_id="v1")]
+
+
+@pytest.mark.parametrize("name", sorted(RAW))
+def test_raw_single_bodies_like_the_reference(name):
+    raw = RAW[name]
+    assert _outcome(lambda: [parse_valve_batch(raw, "v1", LIMITS)]) == _outcome(lambda: _single_reference(raw))
+
+
+@pytest.mark.parametrize("name", sorted(RAW))
+def test_raw_fleet_bodies_like_the_reference(name):
+    inner = RAW[name]
+    if inner.startswith(b"{"):
+        inner = b'{"valve_id": "v2", ' + inner[1:]
+    raw = b'{"batches": [' + inner + b', {"valve_id": "v3", "t": [5], "command_ma": [4], "position_deg": [1]}]}'
+
+    def reference():
+        return [_batch(item, ("body", "batches", i), LIMITS, valve_id=None)
+                for i, item in enumerate(_loads(raw)["batches"])]
+
+    assert _outcome(lambda: parse_fleet_batches(raw, LIMITS)) == _outcome(reference)
+
+
+def test_duplicate_top_level_key_is_not_taken_from_the_first():
+    raw = (b'{"batches": [{"valve_id": "v1", "t": [1], "command_ma": [4], "position_deg": [0]}], '
+           b'"batches": [{"valve_id": "v2", "t": [1], "command_ma": [4], "position_deg": [0]}]}')
+    assert [b.valve_id for b in parse_fleet_batches(raw, LIMITS)] == ["v2"]  # as orjson reads it
+
+
+def test_plain_bodies_take_the_fast_path_and_doubtful_ones_do_not():
+    from app.schemas.telemetry import _fast_batches
+
+    for name in ("plain", "batch id", "null batch id", "uint64"):
+        assert _fast_batches(RAW[name], LIMITS, valve_id="v1") is not None, name
+    for name in ("nested array", "nested at the end", "duplicate key", "duplicate batch id key", "byte-order mark",
+                 "escaped bracket in batch id", "big integer", "null sample", "lone surrogate"):
+        assert _fast_batches(RAW[name], LIMITS, valve_id="v1") is None, name
