@@ -76,10 +76,10 @@ def _compiled_once(tel: Telemetry, params: ValveParams, tuning: FilterTuning, n:
 
 
 def reference_meter() -> Callable[[], float]:
-    """The default configuration's reference: each call measures 1000 more steps (steps/s)."""
+    """The default configuration's reference: each call measures 2000 more steps (steps/s)."""
     ref = _Reference(telemetry(1500.0), ValveParams(), FilterTuning())
     ref.steps_per_s(200)  # warm
-    return lambda: ref.steps_per_s(1000)
+    return lambda: ref.steps_per_s(2000)
 
 
 def run(progress=None, rounds: int = 9) -> dict:
