@@ -161,15 +161,44 @@ def _percentiles(samples: list[float]) -> dict:
     return {"p50_ms": float(np.percentile(a, 50)), "p99_ms": float(np.percentile(a, 99)), "n": int(a.size)}
 
 
+@contextmanager
+def fresh_database(database_url: str | None, tmp: str):
+    """A URL to an empty database: a SQLite file in ``tmp``, or on PostgreSQL a new schema
+    (the URL's search_path points at it) that is dropped afterwards."""
+    if database_url is None:
+        yield f"sqlite:///{tmp}/bench.db"
+        return
+    if not database_url.startswith(("postgresql", "postgres")):
+        yield database_url
+        return
+    from urllib.parse import quote
+
+    from sqlalchemy import text
+
+    from app.db import make_engine
+
+    schema = f"bench_{os.getpid()}_{int(time.time())}"
+    engine = make_engine(database_url)
+    with engine.begin() as conn:
+        conn.execute(text(f'CREATE SCHEMA "{schema}"'))
+    sep = "&" if "?" in database_url else "?"
+    try:
+        yield f"{database_url}{sep}options={quote(f'-csearch_path={schema}')}"
+    finally:
+        with engine.begin() as conn:
+            conn.execute(text(f'DROP SCHEMA "{schema}" CASCADE'))
+        engine.dispose()
+
+
 def run(database_url: str | None = None, *, fleet_valves: int = 10_000, note: Callable[[str], None] = print,
         reference: Callable[[], float]) -> dict:
     """The service figures; ``reference()`` measures the reference filter's steps/s (it is
     called between rounds of requests)."""
     tmp = tempfile.mkdtemp(prefix="valve-health-bench-")
-    url = database_url or f"sqlite:///{tmp}/bench.db"
-    results: dict = {"database": url.split("://")[0]}
+    results: dict = {"database": (database_url or "sqlite").split("://")[0].split("+")[0]}
     try:
-        with server(url) as (base, pid), httpx.Client(base_url=base, timeout=300) as client:
+        with fresh_database(database_url, tmp) as url, server(url) as (base, pid), \
+                httpx.Client(base_url=base, timeout=300) as client:
             streams = _streams(6, 3600.0)
             ids = [f"V{i:05d}" for i in range(fleet_valves)]
             note(f"registering {fleet_valves} valves")
@@ -235,6 +264,8 @@ def run(database_url: str | None = None, *, fleet_valves: int = 10_000, note: Ca
             results["list_valves"] = _percentiles(lat)
 
             note("memory while the fleet keeps streaming")
+            logger.close()  # idle through the GETs: past the server's keep-alive timeout
+            logger = Logger(base)
             for g in groups * 2:
                 logger.post(f"{API}/telemetry", fleet_request(g))
                 rss.append(rss_mb(pid))

@@ -146,14 +146,14 @@ class PostgresListener:
                 attempt += 1
 
     async def _handle(self, payload: str) -> None:
+        if not self.hub.subscribers:  # nobody to tell: skip parsing (a fleet request sends hundreds)
+            return
         try:
             event = PrognosisEvent.from_notify_payload(payload)
         except (ValueError, KeyError, TypeError):
             log.warning("ignoring a malformed prognosis notification: %.200s", payload)
             return
         if event.prognosis is None and event.last_t is not None:
-            if not self.hub.subscribers:
-                return
             found = await asyncio.to_thread(self._load, event.valve_id, event.last_t)
             if found is None:
                 return

@@ -8,6 +8,7 @@ from typing import Any
 from sqlalchemy import func, select, text
 from sqlalchemy.orm import Session
 
+from app.db import driver_statement
 from app.models import PrognosisSnapshot, Valve
 
 # One channel per schema, so databases that hold several deployments (or test runs) in separate
@@ -16,12 +17,12 @@ CHANNEL_PREFIX = "vh_prognosis_"
 
 
 def notify(session: Session, payloads: Sequence[str]) -> None:
-    """``pg_notify`` each payload on this schema's channel; delivered when the transaction commits."""
+    """``pg_notify`` each payload on this schema's channel; delivered when the transaction commits
+    (on the driver's cursor: this runs for every telemetry request)."""
     if payloads:
-        session.execute(
-            text("SELECT pg_notify(:prefix || current_schema(), p) FROM unnest(CAST(:payloads AS text[])) AS p"),
-            {"prefix": CHANNEL_PREFIX, "payloads": list(payloads)},
-        )
+        stmt = driver_statement(session, "events.notify", lambda: text(
+            "SELECT pg_notify(:prefix || current_schema(), p) FROM unnest(CAST(:payloads AS text[])) AS p"))
+        stmt.execute_many(session, [{"prefix": CHANNEL_PREFIX, "payloads": list(payloads)}])
 
 
 async def listen(connection: Any) -> str:
