@@ -65,7 +65,8 @@ def main(argv: list[str] | None = None) -> int:
                                              reference=core.reference_meter())
     results["reference_steps_per_s"] = reference
 
-    table = Table(title=f"valve-health benchmark (reference: filterpy 1.4.5 UKF loop, {reference:,.0f} steps/s)")
+    table = Table(title=f"valve-health benchmark (reference: filterpy 1.4.5 UKF loop, {reference:,.0f} steps/s; "
+                        "ratios: median over rounds, min-max in brackets)")
     for col in ("figure", "measured", "reference", "ratio / limit", "target", "met"):
         table.add_column(col, justify="right")
     verdicts = {}
@@ -75,7 +76,9 @@ def main(argv: list[str] | None = None) -> int:
             verdicts["core"] = ok
         table.add_row(f"core filter, one valve ({label})", f"{r['steps_per_s']:,.0f} steps/s",
                       f"{r['reference_steps_per_s']:,.0f}",
-                      f"{r['ratio']:.0f}x ({r['ratio_min']:.0f}-{r['ratio_max']:.0f})", ">= 100x", "yes" if ok else "no")
+                      f"{r['ratio']:.0f}x ({r['ratio_min']:.0f}-{r['ratio_max']:.0f})",
+                      ">= 100x" if r is default else "(for comparison)",
+                      ("yes" if ok else "no") if r is default else "")
     svc = results.get("service")
     if svc:
         for key, label in (("single_valve", "one valve, 600-sample batches over HTTP"),

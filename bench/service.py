@@ -136,24 +136,25 @@ class Logger:
 
 
 def _rounds(reference: Callable[[], float], requests: list[Callable[[], int]], per_round: int) -> dict:
-    """Run ``requests`` (each returns the samples it sent) in rounds of ``per_round``, the
-    reference measured before each round; ratios are per round, their median is the figure."""
-    rates, refs, ratios, sent_all, time_all = [], [], [], 0, 0.0
+    """Run ``requests`` (each returns the samples it sent) in rounds of ``per_round`` with the
+    reference measured between rounds; a round's ratio is its rate over the mean of the
+    reference runs just before and just after it, and the figure is the median ratio."""
+    rates, refs, ratios, sent_all, time_all = [], [reference()], [], 0, 0.0
     for start in range(0, len(requests), per_round):
-        ref = reference()
         sent, started = 0, time.perf_counter()
         for request in requests[start:start + per_round]:
             sent += request()
         elapsed = time.perf_counter() - started
+        refs.append(reference())
         rates.append(sent / elapsed)
-        refs.append(ref)
-        ratios.append(sent / elapsed / ref)
+        ratios.append(sent / elapsed / (0.5 * (refs[-2] + refs[-1])))
         sent_all += sent
         time_all += elapsed
     return {"samples_per_s": sent_all / time_all, "samples_per_s_median_round": float(np.median(rates)),
             "reference_steps_per_s": float(np.median(refs)), "ratio": float(np.median(ratios)),
             "ratio_min": float(min(ratios)), "ratio_max": float(max(ratios)), "requests": len(requests),
-            "rounds": len(ratios)}
+            "rounds": len(ratios), "round_ratios": [round(r, 1) for r in ratios],
+            "round_samples_per_s": [round(r) for r in rates], "round_reference_steps_per_s": [round(r) for r in refs]}
 
 
 def _percentiles(samples: list[float]) -> dict:
