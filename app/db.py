@@ -3,6 +3,8 @@ naming convention shared by the ORM models and the Alembic migrations."""
 
 from __future__ import annotations
 
+import logging
+import threading
 from collections.abc import Callable, Hashable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -14,6 +16,8 @@ from sqlalchemy import Engine, MetaData, create_engine, event
 from sqlalchemy.engine import Dialect
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import DeclarativeBase, Session, sessionmaker
+
+log = logging.getLogger("valve_health.db")
 
 NAMING_CONVENTION = {
     "ix": "ix_%(table_name)s_%(column_0_N_name)s",
@@ -47,22 +51,24 @@ def _json_dumps(value) -> str:
     return orjson.dumps(value, option=orjson.OPT_SERIALIZE_NUMPY).decode()
 
 
-def make_engine(url: str, *, sqlite_busy_timeout_ms: int = 30_000, echo: bool = False,
-                poolclass=None) -> Engine:
+def make_engine(url: str, *, sqlite_busy_timeout_ms: int = 30_000, sqlite_autocheckpoint: bool = True,
+                echo: bool = False, poolclass=None) -> Engine:
+    """An engine for ``url``. On SQLite, ``sqlite_autocheckpoint=False`` stops commits from
+    checkpointing the write-ahead log themselves; a :class:`WalCheckpointer` must then do it."""
     url = normalize_url(url)
     extra = {"json_serializer": _json_dumps, "json_deserializer": orjson.loads}
     if poolclass is not None:
         extra["poolclass"] = poolclass
     if make_url(url).get_backend_name() == "sqlite":
         engine = create_engine(url, echo=echo, connect_args={"check_same_thread": False}, **extra)
-        _configure_sqlite(engine, sqlite_busy_timeout_ms)
+        _configure_sqlite(engine, sqlite_busy_timeout_ms, sqlite_autocheckpoint)
         return engine
     if poolclass is None:
         extra.update(pool_size=10, max_overflow=20)
     return create_engine(url, echo=echo, pool_pre_ping=True, **extra)
 
 
-def _configure_sqlite(engine: Engine, busy_timeout_ms: int) -> None:
+def _configure_sqlite(engine: Engine, busy_timeout_ms: int, autocheckpoint: bool) -> None:
     """WAL + busy timeout; transactions emit BEGIN themselves so writers can BEGIN IMMEDIATE.
 
     pysqlite's own deferred BEGIN lets two writers read the same state and then fail (or lose
@@ -78,6 +84,8 @@ def _configure_sqlite(engine: Engine, busy_timeout_ms: int) -> None:
         cursor.execute(f"PRAGMA busy_timeout={int(busy_timeout_ms)}")
         cursor.execute("PRAGMA foreign_keys=ON")
         cursor.execute("PRAGMA synchronous=NORMAL")
+        if not autocheckpoint:
+            cursor.execute("PRAGMA wal_autocheckpoint=0")
         cursor.close()
 
     @event.listens_for(engine, "begin")
@@ -122,6 +130,68 @@ class Database:
 
     def dispose(self) -> None:
         self.engine.dispose()
+
+
+class WalCheckpointer:
+    """Copies SQLite's write-ahead log back into the database file from a background thread.
+
+    By default SQLite checkpoints inside whichever commit takes the log past 1,000 pages:
+    that commit copies ~4 MB and syncs the file, which stalls one request in every few dozen
+    by ~25 ms on this project's reference machine. The serving process turns that off
+    (``make_engine(..., sqlite_autocheckpoint=False)``) and runs this instead: a PASSIVE
+    checkpoint every ``interval_s``, which neither waits for nor blocks readers and writers,
+    and one more when it stops. Several processes may each run one; SQLite lets one
+    checkpoint run at a time and the others report busy. Processes that don't run one
+    (the CLI, tests) keep SQLite's own checkpoints, so the log never grows unattended for
+    longer than the server is down.
+    """
+
+    def __init__(self, engine: Engine, interval_s: float) -> None:
+        if not is_sqlite(engine):
+            raise ValueError("WalCheckpointer is for SQLite engines")
+        self.engine, self.interval_s = engine, interval_s
+        self.checkpoints = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="valve-health-wal-checkpoint", daemon=True)
+
+    def checkpoint(self) -> WalCheckpoint:
+        """One PASSIVE checkpoint, on a pooled connection outside any transaction."""
+        raw = self.engine.raw_connection()
+        try:
+            cursor = raw.cursor()
+            busy, log_frames, checkpointed = cursor.execute("PRAGMA wal_checkpoint(PASSIVE)").fetchone()
+            cursor.close()
+        finally:
+            raw.close()
+        self.checkpoints += 1
+        return WalCheckpoint(bool(busy), log_frames, checkpointed)
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.interval_s):
+            try:
+                self.checkpoint()
+            except Exception:  # a busy or vanished file must not end the loop: the log would grow
+                log.exception("WAL checkpoint failed; retrying in %.1f s", self.interval_s)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join()
+        try:
+            self.checkpoint()
+        except Exception:
+            log.exception("final WAL checkpoint failed")
+
+
+class WalCheckpoint(NamedTuple):
+    """What ``PRAGMA wal_checkpoint`` reports: whether it was blocked, frames in the log,
+    frames copied into the database file (-1, -1 when the database is not in WAL mode)."""
+
+    busy: bool
+    log_frames: int
+    checkpointed_frames: int
 
 
 # -- statements run on the driver's cursor --------------------------------------------------------

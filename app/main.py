@@ -12,7 +12,7 @@ from app.api import errors
 from app.api.blocking import make_executor
 from app.api.routes import dashboard_data, health, maintenance, models, telemetry, valves, ws
 from app.dashboard import install as install_dashboard
-from app.db import Database
+from app.db import Database, WalCheckpointer
 from app.events import EventHub
 from app.settings import Settings, get_settings
 
@@ -31,8 +31,14 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
             from app.schema import upgrade
 
             upgrade(settings.database_url)
+        background_checkpoints = settings.sqlite_checkpoint_s > 0
         db = Database.from_url(settings.database_url,
-                               sqlite_busy_timeout_ms=settings.sqlite_busy_timeout_ms)
+                               sqlite_busy_timeout_ms=settings.sqlite_busy_timeout_ms,
+                               sqlite_autocheckpoint=not background_checkpoints)
+        checkpointer = None
+        if db.dialect == "sqlite" and background_checkpoints:
+            checkpointer = WalCheckpointer(db.engine, settings.sqlite_checkpoint_s)
+            checkpointer.start()
         app.state.db = db
         app.state.ingest_executor = make_executor(settings.ingest_threads)
         app.state.events = EventHub(db)  # live prognoses for the WebSocket, from any process
@@ -50,6 +56,8 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
                 worker.stop()
             await app.state.events.stop()
             app.state.ingest_executor.shutdown(wait=True)
+            if checkpointer is not None:
+                checkpointer.stop()
             db.dispose()
 
     app = FastAPI(

@@ -79,6 +79,10 @@ class Settings(BaseSettings):
     job_lease_s: float = Field(1800.0, gt=0)
 
     sqlite_busy_timeout_ms: int = Field(30_000, ge=0)
+    # SQLite: the server checkpoints the write-ahead log from a background thread this often
+    # instead of inside the commit that fills it (a ~25 ms pause in that request); 0 leaves
+    # checkpoints to SQLite
+    sqlite_checkpoint_s: float = Field(1.0, ge=0)
 
     @field_validator("api_keys")
     @classmethod
