@@ -19,11 +19,16 @@ _bearer = HTTPBearer(auto_error=False, description="API key: Authorization: Bear
 ALLOWED = {"read": ("read", "admin"), "ingest": ("ingest", "admin"), "admin": ("admin",)}
 
 
-def get_settings(request: Request) -> Settings:
+# The dependencies are ``async def`` although they never await: FastAPI runs a plain ``def``
+# dependency in its thread pool, and that hop costs more than the lookup it wraps (a GET
+# /healthz went from ~2.7 to ~1 ms of server time with this). Nothing here may block.
+
+
+async def get_settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
-def get_db(request: Request) -> Database:
+async def get_db(request: Request) -> Database:
     return request.app.state.db
 
 
@@ -72,7 +77,7 @@ def authorize_request(request: Request, kind: str) -> Principal:
 
 
 def _require(kind: str):
-    def dependency(
+    async def dependency(
         settings: SettingsDep,
         credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
     ) -> Principal:

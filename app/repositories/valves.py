@@ -26,6 +26,18 @@ def get(session: Session, valve_id: str) -> Valve | None:
     return session.get(Valve, valve_id)
 
 
+def latest_prognosis(session: Session, valve_id: str) -> tuple[bool, dict[str, Any] | None]:
+    """(registered, latest prognosis or None): one column on the driver's cursor, for the
+    endpoint schedulers and dashboards poll (the entity would also parse the filter state)."""
+
+    def build():
+        v = Valve.__table__.c
+        return select(v.prognosis).where(v.valve_id == bindparam("valve_id"))
+
+    rows = driver_statement(session, "valves.latest_prognosis", build).fetch_all(session, {"valve_id": valve_id})
+    return (True, rows[0].prognosis) if rows else (False, None)
+
+
 def lock(session: Session, valve_ids: Iterable[str]) -> dict[str, Valve]:
     """Load and row-lock valves (in id order, so concurrent requests cannot deadlock)."""
     ids = sorted(set(valve_ids))

@@ -57,13 +57,13 @@ def list_valves(db: Database, *, site: str | None, sort: str, limit: int, offset
 
 def get_prognosis(db: Database, *, valve_id: str) -> dict[str, Any]:
     with db.read() as session:
-        valve = valves_repo.get(session, valve_id)
-        if valve is None:
-            raise NotFound(f"valve {valve_id!r} is not registered", loc=("path", "valve_id"))
-        if valve.prognosis is None:
-            raise NotFound(f"valve {valve_id!r} has no prognosis yet: no telemetry accepted",
-                           loc=("path", "valve_id"), type_="no_prognosis")
-        return valve.prognosis
+        registered, prognosis = valves_repo.latest_prognosis(session, valve_id)
+    if not registered:
+        raise NotFound(f"valve {valve_id!r} is not registered", loc=("path", "valve_id"))
+    if prognosis is None:
+        raise NotFound(f"valve {valve_id!r} has no prognosis yet: no telemetry accepted",
+                       loc=("path", "valve_id"), type_="no_prognosis")
+    return prognosis
 
 
 def history(db: Database, *, valve_id: str, since: float | None, limit: int) -> dict[str, Any]:
