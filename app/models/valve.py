@@ -16,9 +16,10 @@ from app.models.types import JsonType, UtcDateTime, utcnow
 class Valve(Base):
     __tablename__ = "valves"
     __table_args__ = (
-        Index("ix_valves_site_rul_p50_s", "site", "rul_p50_s"),
-        Index("ix_valves_rul_p50_s", "rul_p50_s"),
-        Index("ix_valves_rul_p10_s", "rul_p10_s"),
+        # fleet pages order by RUL, then id: indexes ending in the id serve them without a sort
+        Index("ix_valves_site_rul_p50_s_valve_id", "site", "rul_p50_s", "valve_id"),
+        Index("ix_valves_rul_p50_s_valve_id", "rul_p50_s", "valve_id"),
+        Index("ix_valves_rul_p10_s_valve_id", "rul_p10_s", "valve_id"),
     )
 
     valve_id: Mapped[str] = mapped_column(String(64), primary_key=True)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from typing import Any
 
-from sqlalchemy import ColumnElement, bindparam, func, select, update
+from sqlalchemy import ColumnElement, Row, bindparam, func, select, update
 from sqlalchemy.orm import Session
 
 from app.db import driver_statement
@@ -90,24 +90,34 @@ def add(session: Session, *, valve_id: str, model_id: str, label: str | None, si
     return row
 
 
-def list_page(session: Session, *, site: str | None, sort: str, limit: int,
-              offset: int) -> tuple[list[Valve], int]:
+# what listings show: every column but the filter state and the full prognosis (two JSON
+# documents per row that a page of 100 would parse for nothing)
+LISTING_COLUMNS = tuple(c for c in Valve.__table__.c if c.name not in ("estimate", "prognosis"))
+
+
+def list_page(session: Session, *, site: str | None, sort: str, limit: int, offset: int,
+              with_prognosis: bool = False) -> tuple[list[Row], int]:
+    """A page of listing rows (``LISTING_COLUMNS``, plus the full ``prognosis`` if asked) in
+    ``sort`` order, and the total count."""
+    columns = (*LISTING_COLUMNS, Valve.__table__.c.prognosis) if with_prognosis else LISTING_COLUMNS
     descending = sort.startswith("-")
     column = SORT_COLUMNS[sort.lstrip("-")]
     where: list[ColumnElement[bool]] = []
     if site is not None:
         where.append(Valve.site == site)
-    order = (column.desc() if descending else column.asc()).nulls_last()
-    rows = session.scalars(
-        select(Valve).where(*where).order_by(order, Valve.valve_id).limit(limit).offset(offset)
-    )
+    # ties broken by id in the same direction, so that one index serves both directions
+    order = (column.desc(), Valve.valve_id.desc()) if descending else (column.asc(), Valve.valve_id.asc())
+    rows = session.execute(
+        select(*columns).where(*where).order_by(order[0].nulls_last(), order[1]).limit(limit).offset(offset)
+    ).all()
     total = session.scalar(select(func.count()).select_from(Valve).where(*where))
     return list(rows), int(total or 0)
 
 
 def due(session: Session, *, horizon_s: float, quantile: float, site: str | None,
-        limit: int) -> list[tuple[Valve, float]]:
-    """Valves whose RUL ``quantile`` (interpolated from the summary columns) is <= horizon."""
+        limit: int) -> list[tuple[Row, float]]:
+    """Listing rows of the valves whose RUL ``quantile`` (interpolated from the summary
+    columns) is <= horizon, with that quantile."""
     columns = {"p05": Valve.rul_p05_s, "p50": Valve.rul_p50_s, "p95": Valve.rul_p95_s}
     expression: Any = Valve.rul_p10_s if quantile == 0.1 else interpolate(quantile, columns)
     # every quantile >= 0.05 is >= p05: a cheap, index-friendly necessary condition
@@ -115,6 +125,7 @@ def due(session: Session, *, horizon_s: float, quantile: float, site: str | None
     if site is not None:
         where.append(Valve.site == site)
     rows = session.execute(
-        select(Valve, expression.label("q")).where(*where).order_by(expression, Valve.valve_id).limit(limit)
+        select(*LISTING_COLUMNS, expression.label("q")).where(*where).order_by(expression, Valve.valve_id)
+        .limit(limit)
     )
-    return [(row[0], float(row[1])) for row in rows]
+    return [(row, float(row.q)) for row in rows]

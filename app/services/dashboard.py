@@ -17,7 +17,8 @@ from app.repositories import valves as valves_repo
 def fleet_prognoses(db: Database, *, site: str | None, limit: int, offset: int) -> dict[str, Any]:
     """Valves with their full latest prognosis (null before the first batch), lowest RUL p50 first."""
     with db.read() as session:
-        rows, total = valves_repo.list_page(session, site=site, sort="rul", limit=limit, offset=offset)
+        rows, total = valves_repo.list_page(session, site=site, sort="rul", limit=limit, offset=offset,
+                                            with_prognosis=True)
         items = [{"valve_id": v.valve_id, "model_id": v.model_id, "label": v.label, "site": v.site,
                   "last_t": v.last_t, "prognosis": v.prognosis} for v in rows]
     return {"items": items, "total": total, "limit": limit, "offset": offset}

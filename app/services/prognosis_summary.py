@@ -21,8 +21,10 @@ def summary_columns(prognosis: dict[str, Any]) -> dict[str, Any]:
 
 
 def summary_from_row(valve) -> dict[str, Any] | None:
-    """The list/maintenance view of a valve's latest prognosis."""
-    if valve.prognosis is None:
+    """The list/maintenance view of a valve's latest prognosis, from its summary columns (a
+    ``Valve`` or a listing row). ``model_version`` is written with every prognosis and only
+    then, so it tells whether there is one without reading the document."""
+    if valve.model_version is None:
         return None
     return {
         "model_version": valve.model_version,

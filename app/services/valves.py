@@ -8,7 +8,6 @@ from sqlalchemy.exc import IntegrityError
 
 from app.db import Database
 from app.errors import Conflict, InvalidInput, NotFound
-from app.models import Valve
 from app.models.types import utcnow
 from app.repositories import telemetry as telemetry_repo
 from app.repositories import valve_models as models_repo
@@ -18,7 +17,8 @@ from app.services.prognosis_summary import summary_from_row
 SORTS = tuple(sorted({*valves_repo.SORT_COLUMNS, *(f"-{k}" for k in valves_repo.SORT_COLUMNS)}))
 
 
-def _view(valve: Valve) -> dict[str, Any]:
+def _view(valve: Any) -> dict[str, Any]:
+    """A valve (entity or listing row) as the API shows it."""
     return {"valve_id": valve.valve_id, "model_id": valve.model_id, "label": valve.label,
             "site": valve.site, "samples": valve.samples, "batches": valve.batches,
             "usage_time_s": valve.usage_time_s, "last_t": valve.last_t,

@@ -137,3 +137,30 @@ def test_history_since_and_limit(registered, samples):
     assert [s["samples"] for s in rest["items"]] == [300, 400, 500]
     assert registered.get(f"{API}/valves/ghost/history").status_code == 404
     assert registered.get(f"{API}/valves/v1/history", params={"limit": 0}).status_code == 422
+
+
+@pytest.mark.parametrize(("sort", "site"), [("rul", None), ("rul_p10", None), ("rul", "north"), ("-rul", None)])
+def test_fleet_page_comes_off_an_index(db, sort, site):
+    """SQLite: the page query in RUL order walks an index instead of sorting every valve (the
+    plan, not a timing: a "TEMP B-TREE" step means a sort of the whole table)."""
+    if db.dialect != "sqlite":
+        pytest.skip("the plan is checked on SQLite")
+    from sqlalchemy import event
+
+    from app.repositories import valves as valves_repo
+
+    captured = []
+
+    def capture(conn, cursor, statement, parameters, context, executemany):
+        captured.append((statement, parameters))
+
+    event.listen(db.engine, "before_cursor_execute", capture)
+    try:
+        with db.read() as session:
+            valves_repo.list_page(session, site=site, sort=sort, limit=100, offset=0)
+    finally:
+        event.remove(db.engine, "before_cursor_execute", capture)
+    statement, parameters = next((s, p) for s, p in captured if "ORDER BY" in s)
+    with db.engine.connect() as conn:
+        plan = " | ".join(row[-1] for row in conn.exec_driver_sql(f"EXPLAIN QUERY PLAN {statement}", parameters))
+    assert "USING INDEX" in plan and "TEMP B-TREE" not in plan, plan
