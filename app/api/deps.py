@@ -20,8 +20,8 @@ ALLOWED = {"read": ("read", "admin"), "ingest": ("ingest", "admin"), "admin": ("
 
 
 # The dependencies are ``async def`` although they never await: FastAPI runs a plain ``def``
-# dependency in its thread pool, and that hop costs more than the lookup it wraps (a GET
-# /healthz went from ~2.7 to ~1 ms of server time with this). Nothing here may block.
+# dependency in its thread pool, and that hop costs more than the lookup it wraps (GET
+# /healthz over HTTP: 4.7 -> 3.7 ms a request on a slow host). Nothing here may block.
 
 
 async def get_settings(request: Request) -> Settings:

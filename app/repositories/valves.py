@@ -106,10 +106,11 @@ def list_page(session: Session, *, site: str | None, sort: str, limit: int, offs
     if site is not None:
         where.append(Valve.site == site)
     # ties broken by id in the same direction, so that one index serves both directions
-    order = (column.desc(), Valve.valve_id.desc()) if descending else (column.asc(), Valve.valve_id.asc())
-    rows = session.execute(
-        select(*columns).where(*where).order_by(order[0].nulls_last(), order[1]).limit(limit).offset(offset)
-    ).all()
+    if descending:
+        order = (column.desc().nulls_last(), Valve.valve_id.desc())
+    else:
+        order = (column.asc().nulls_last(), Valve.valve_id.asc())
+    rows = session.execute(select(*columns).where(*where).order_by(*order).limit(limit).offset(offset)).all()
     total = session.scalar(select(func.count()).select_from(Valve).where(*where))
     return list(rows), int(total or 0)
 
