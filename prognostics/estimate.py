@@ -55,7 +55,7 @@ class ValveEstimate:
 
 def initial_estimate(params: ValveParams, tuning: FilterTuning) -> ValveEstimate:
     """The estimate of a valve that has sent nothing yet."""
-    return ValveEstimate(filter=initial_filter_state(params.friction, tuning))
+    return ValveEstimate(filter=initial_filter_state(params, tuning))
 
 
 @dataclass(frozen=True, slots=True)
@@ -105,6 +105,7 @@ class _Work:
 
 def _prepare(params: ValveParams, tuning: FilterTuning, estimate: ValveEstimate, t_s, command_ma,
              position_deg) -> _Work:
+    tuning = tuning.resolve(params)
     t = _as_samples("t_s", t_s, None)
     if t.size == 0:
         raise TelemetryError("a batch needs at least one sample, had 0")
@@ -138,8 +139,10 @@ def _filter(work: _Work) -> _Work:
 
 def _finish(work: _Work) -> IngestResult:
     params, tuning, estimate, fs = work.params, work.tuning, work.estimate, work.estimate.filter
-    omega, b, w, pbb, pww, dt = work.out
+    omega, b, log_w, pbb, pll, dt = work.out
     log_rho, converged, repairs, reacq = work.kernel
+    w = np.exp(log_w)
+    pww = w * w * pll  # first order in the spread of log w_b
     n = work.t.size
     cum_usage = estimate.usage.usage_s + np.cumsum(dt)
     moving = np.abs(omega) > params.moving_threshold
@@ -147,7 +150,7 @@ def _finish(work: _Work) -> IngestResult:
 
     converged_usage_s = estimate.converged_usage_s
     if converged and converged_usage_s is None:
-        spread = np.sqrt(np.maximum(pww, 0.0)) / np.maximum(np.abs(w), 1e-300)
+        spread = np.sqrt(np.maximum(pll, 0.0))
         hit = np.flatnonzero(spread <= tuning.target_spread_initial)
         converged_usage_s = float(cum_usage[hit[0] if hit.size else n - 1])
     trend = estimate.trend
@@ -310,9 +313,10 @@ def prediction_covariance(fs: FilterState, trend: WearTrend, slope: float, tunin
         _set_variance(cov, 0, var_b)
     resid = trend.residual_wear_var(slope)
     if resid is not None:
-        var_w = max(resid, (tuning.min_wear_rel_std * fs.mean[3]) ** 2)
-        if var_w < cov[1, 1]:
-            _set_variance(cov, 1, var_w)
+        # the filter carries log w_b: a relative variance of w_b is a variance of log w_b
+        var_log_w = max(resid / fs.wear_rate**2, tuning.min_wear_rel_std**2)
+        if var_log_w < cov[1, 1]:
+            _set_variance(cov, 1, var_log_w)
     return cov
 
 
@@ -323,6 +327,7 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
 
     ``use_trend=False`` gives the paper's prediction (constant wear rate, eq. 26).
     """
+    tuning = tuning.resolve(params)
     fs = estimate.filter
     fraction = moving_fraction(estimate.usage, tuning.moving_block_s)
     slope = estimate.trend.slope(params, tuning.trend_min_span) if use_trend else 0.0
@@ -343,7 +348,7 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
     return Prognosis(
         samples=estimate.samples, usage_time_s=estimate.usage_time_s, last_t=estimate.last_t,
         friction_mean=b_mean, friction_std=float(math.sqrt(max(fs.cov[2, 2], 0.0))),
-        wear_rate_mean=float(fs.mean[3]), wear_rate_std=float(math.sqrt(max(fs.cov[3, 3], 0.0))),
+        wear_rate_mean=fs.wear_rate, wear_rate_std=fs.wear_rate_std,
         moving_fraction=fraction, steady_speed_mean=dist.steady_speed_mean,
         steady_speed_std=dist.steady_speed_std, stroke_time_s=stroke_time_s(params, speed),
         max_stroke_time_s=params.max_stroke_time_s, rul_s=dist.rul_s,

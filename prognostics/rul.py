@@ -13,8 +13,8 @@ optimistic early in life. The trend is a straight line of the estimated w_b agai
 estimated b; the predictor integrates db/dt = (w + slope (b' - b)) b' omega_ss(b')^2 to EOL,
 which reduces exactly to eq. 26 when the slope is zero.
 
-Decisions: draws with w_b <= 0 (or a trend that stops wear before EOL) never reach EOL and get
-RUL = rul_cap_s, counted in ``unbounded_fraction``; draws already past the threshold get
+Decisions: w_b is drawn through its logarithm, so every draw wears; draws whose trend stops wear
+before EOL never reach it and get RUL = rul_cap_s, counted in ``unbounded_fraction``; draws already past the threshold get
 RUL = 0. Percentiles need more than the 2n+1 sigma points can give for a quantity proportional
 to 1/w_b, so a fixed set of deterministic draws (seeded, the same for every prediction) is
 used; each prediction costs a constant amount of work.
@@ -236,7 +236,7 @@ def _summary(x, levels, out):
 
 
 @njit(cache=True, nogil=True, fastmath=FASTMATH)
-def _rul_draws(mean_b, mean_w, chol, z, u, f_p, f_q, coef, domain, use_surrogate, model, omega_min,
+def _rul_draws(mean_b, mean_log_w, chol, z, u, f_p, f_q, coef, domain, use_surrogate, model, omega_min,
                b_eol, slope, cap, nodes, weights, levels, stats):
     """The draw loop of ``rul_distribution``; fills stats (2, 1 + len(levels)) for RUL_100% and
     RUL, returns (in-domain count, unbounded count, speed mean, speed std)."""
@@ -252,11 +252,9 @@ def _rul_draws(mean_b, mean_w, chol, z, u, f_p, f_q, coef, domain, use_surrogate
     s2 = 0.0
     for i in range(m):
         b = mean_b + chol[0, 0] * z[i, 0]
-        w = mean_w + chol[1, 0] * z[i, 0] + chol[1, 1] * z[i, 1]
+        w = math.exp(mean_log_w + chol[1, 0] * z[i, 0] + chol[1, 1] * z[i, 1])
         if b >= b_eol:
             x = 0.0
-        elif w <= 0.0:
-            x = cap  # never reaches EOL
         else:
             if use_surrogate and domain[0] <= b <= domain[1] and domain[2] <= w <= domain[3]:
                 x = (coef[0] + coef[1] * b + coef[2] * b * b) / w  # eq. 26
@@ -301,9 +299,10 @@ def rul_distribution(params: ValveParams, surrogate: SurrogateFit | None, mean_b
                      cov_bw: np.ndarray, fraction: FractionEstimate, usage_time_s: float, *,
                      trend_slope: float = 0.0, rul_cap_s: float = 1e9,
                      draws: tuple[np.ndarray, np.ndarray] | None = None) -> RulDistribution:
-    """Map N(mean_bw, cov_bw) over (b, w_b) and the moving-fraction posterior to RUL.
+    """Map N(mean_bw, cov_bw) over (b, log w_b) and the moving-fraction posterior to RUL.
 
-    mean_bw (2,), cov_bw (2, 2); ``draws`` are (z (m, 2) standard normals, u (m,) uniforms).
+    mean_bw (2,), cov_bw (2, 2) as the filter carries them (w_b through its logarithm, so
+    every draw wears); ``draws`` are (z (m, 2) standard normals, u (m,) uniforms).
     """
     z, u = draws if draws is not None else standard_draws()
     chol = _cholesky_2x2(cov_bw)

@@ -31,9 +31,10 @@ class Scenario:
 
     ``moving_fraction`` is the target share of usage time spent moving. The profile issues
     random set-point steps (at least 10 degrees, anywhere in the 0-90 degree range); once the
-    valve has settled, it dwells for an exponentially distributed time whose mean is the
-    duration of the move just made times (1 - f)/f, so the expected moving fraction stays at
-    the target as the valve slows down. With f = 1 a new step follows each arrival at once.
+    valve has settled, it dwells for a random time: the idle time still owed for the share of
+    moving samples to be the target, plus a zero-mean exponential part proportional to the
+    move just made. The fraction stays at the target over the whole life, whatever the sample
+    period and however the valve slows down. With f = 1 a new step follows each arrival at once.
     """
 
     name: str
@@ -112,6 +113,9 @@ def _simulate_kernel(model, b0, r0, w_b, w_r, fraction, dt, n_sub, omega_min, mo
     move_start = 0.0
     dwell_left = 0.0
     eol_idx = -1
+    moving_acc = 0.0  # sample time with |omega| above the threshold, in all and in this move
+    idle_acc = 0.0
+    move_moving = 0.0
     for i in range(n):
         t = i * dt
         theta_out[i] = theta
@@ -123,12 +127,22 @@ def _simulate_kernel(model, b0, r0, w_b, w_r, fraction, dt, n_sub, omega_min, mo
             eol_idx = i
             if stop_at_eol:
                 return i + 1, eol_idx
+        if abs(omega) > moving_threshold:
+            moving_acc += dt
+            move_moving += dt
+        else:
+            idle_acc += dt
         # the command in effect over (t, t + dt]: decide the next set-point at sample time
         if moving_phase:
             if abs(theta_d - theta) <= db and abs(omega) < moving_threshold:
                 moving_phase = False
-                duration = t - move_start
-                dwell_left = dwell_units[move_idx % dwell_units.shape[0]] * duration * (1.0 - fraction) / fraction
+                # the idle time owed so that the share of moving samples stays at the target,
+                # plus this move's random part (mean 0): stationary at any sample period
+                ratio = (1.0 - fraction) / fraction
+                owed = moving_acc * ratio - idle_acc
+                unit = dwell_units[move_idx % dwell_units.shape[0]]
+                dwell_left = max(0.0, owed + (unit - 1.0) * move_moving * ratio)
+                move_moving = 0.0
         if not moving_phase:
             if dwell_left <= 1e-12:
                 move_idx += 1

@@ -11,14 +11,14 @@ as filterpy 1.4.5 and NASA's MATLAB UKF do (filterpy 2.x re-draws them from the 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from functools import lru_cache
 
 import numpy as np
 from numba import njit
 
 from prognostics.errors import ValveModelError
-from prognostics.valve import DEG_PER_RAD, FASTMATH, lumped_transition
+from prognostics.valve import DEG_PER_RAD, FASTMATH, ValveParams, lumped_transition
 
 N_STATE = 4
 I_THETA, I_OMEGA, I_FRICTION, I_WEAR = range(N_STATE)
@@ -29,22 +29,36 @@ I_THETA, I_OMEGA, I_FRICTION, I_WEAR = range(N_STATE)
 TUNING_VECTOR_SIZE = 12
 
 
+# Defaults that derive from the valve model (see FilterTuning.resolve):
+# the prior wear rate is the one that would end the valve's life after this much full-speed motion
+PRIOR_LIFE_MOTION_S = 10_000.0
+# speed process noise per second, relative to the nominal steady speed squared
+SPEED_NOISE_REL = 7.7e-3
+
+
 @dataclass(frozen=True, slots=True)
 class FilterTuning:
-    """Filter settings of a valve model. Rates are per second of usage time."""
+    """Filter settings of a valve model. Rates are per second of usage time.
 
-    initial_wear_rate: float = 2.0e-3  # prior mean of w_b, s/rad^2
-    initial_wear_rel_std: float = 1.0  # prior std of w_b over its mean
+    The filter estimates log w_b (the wear rate's logarithm): the rate stays positive, its
+    relative spread is the standard deviation of its logarithm, and a prior spanning decades
+    of wear rates is a Gaussian. Settings left ``None`` derive from the valve model
+    (``resolve``): the prior wear rate from ``PRIOR_LIFE_MOTION_S`` of full-speed motion to
+    end of life, the speed process noise from the nominal steady speed.
+    """
+
+    initial_wear_rate: float | None = None  # prior median of w_b, s/rad^2 (None: from the model)
+    initial_wear_rel_std: float = 2.0  # prior std of log w_b (relative spread of w_b)
     initial_friction_rel_std: float = 0.1  # prior std of b over the nominal friction
     initial_speed_std: float = 0.05  # prior std of omega, rad/s
     process_noise_position: float = 1e-7  # rad^2/s
-    process_noise_speed: float = 1e-3  # (rad/s)^2/s
+    process_noise_speed: float | None = None  # (rad/s)^2/s (None: SPEED_NOISE_REL omega_ss^2)
     process_noise_friction: float = 1e-10  # (N m s/rad)^2/s, relative to b^2 (see below)
     target_spread_initial: float = 0.5  # relative std of w_b controlled to until reached
     target_spread_final: float = 0.15  # ... and afterwards
     spread_gain: float = 0.05  # variance-control gain, 1/s
-    initial_wear_noise: float = 1e-3  # initial relative std of w_b's random walk, 1/sqrt(s)
-    gap_s: float = 0.5  # a longer gap between samples is not usage time
+    initial_wear_noise: float = 1e-3  # initial std rate of log w_b's random walk, 1/sqrt(s)
+    gap_s: float = 2.0  # a longer gap between samples is not usage time (4x the slowest logger period)
     max_substep_s: float = 0.1  # longest piece b is held constant over; the motor itself is solved exactly
     sigma_alpha: float = 1.0
     sigma_beta: float = 2.0
@@ -55,11 +69,13 @@ class FilterTuning:
     trend_min_span: float = 0.1  # friction span (share of new-to-EOL) before the trend is used
     min_wear_rel_std: float = 0.04  # floor of w_b's relative std used for prediction
     min_friction_rel_std: float = 0.005  # floor of b's relative std used for prediction
-    rul_cap_s: float = 1.0e9  # RUL reported for draws that never reach EOL (w_b <= 0), s
+    rul_cap_s: float = 1.0e9  # RUL reported for draws that never reach EOL, s
 
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
+            if value is None and f.name in _DERIVED:
+                continue
             if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
                 raise ValveModelError(f"tuning {f.name} must be a finite number, was {value!r}")
         positive = ("initial_wear_rate", "initial_wear_rel_std", "initial_friction_rel_std",
@@ -68,7 +84,7 @@ class FilterTuning:
                     "initial_wear_noise", "gap_s", "max_substep_s", "sigma_alpha",
                     "moving_block_s", "trend_interval_s", "trend_warmup_s", "min_wear_rel_std", "min_friction_rel_std", "rul_cap_s")
         for name in positive:
-            if getattr(self, name) <= 0:
+            if getattr(self, name) is not None and getattr(self, name) <= 0:
                 raise ValveModelError(f"tuning {name} must be positive, was {getattr(self, name)!r}")
         if self.process_noise_friction < 0:
             raise ValveModelError(
@@ -81,6 +97,10 @@ class FilterTuning:
             raise ValveModelError(
                 f"tuning sigma points need alpha^2 (n + kappa) > 0, were alpha={self.sigma_alpha!r}, "
                 f"kappa={self.sigma_kappa!r}")
+
+    def resolve(self, params: "ValveParams") -> "FilterTuning":
+        """This tuning with every ``None`` replaced by its value derived from ``params`` (cached)."""
+        return _resolved(self, params)
 
     @property
     def sigma_lambda(self) -> float:
@@ -114,6 +134,22 @@ class FilterTuning:
         return asdict(self)
 
 
+_DERIVED = ("initial_wear_rate", "process_noise_speed")
+
+
+@lru_cache(maxsize=1024)
+def _resolved(tuning: FilterTuning, params: ValveParams) -> FilterTuning:
+    values = {}
+    if tuning.initial_wear_rate is None:
+        from prognostics.rul import quasi_steady_life_integral
+
+        life = float(quasi_steady_life_integral(params, np.array([params.friction]))[0])
+        values["initial_wear_rate"] = life / PRIOR_LIFE_MOTION_S
+    if tuning.process_noise_speed is None:
+        values["process_noise_speed"] = SPEED_NOISE_REL * params.nominal_steady_speed**2
+    return replace(tuning, **values) if values else tuning
+
+
 @lru_cache(maxsize=256)
 def _cached_weights(alpha: float, beta: float, kappa: float) -> tuple[float, np.ndarray, np.ndarray]:
     lam, wm, wc = merwe_weights(N_STATE, alpha, beta, kappa)
@@ -142,7 +178,8 @@ def merwe_weights(n: int, alpha: float, beta: float, kappa: float) -> tuple[floa
 
 @dataclass(frozen=True, slots=True)
 class FilterState:
-    """The filter as a value: mean (4,), covariance (4, 4) and variance-control state."""
+    """The filter as a value: mean (4,) of [theta, omega, b, log w_b], covariance (4, 4) and
+    variance-control state."""
 
     mean: np.ndarray
     cov: np.ndarray
@@ -150,16 +187,33 @@ class FilterState:
     converged: bool  # the initial relative spread has been reached
     repairs: int = 0  # times the covariance had to be repaired
 
+    @property
+    def wear_rate(self) -> float:
+        """Median of w_b, s/rad^2."""
+        return math.exp(self.mean[I_WEAR])
+
+    @property
+    def wear_rate_std(self) -> float:
+        """Standard deviation of w_b (first order in the spread of log w_b), s/rad^2."""
+        return self.wear_rate * math.sqrt(max(self.cov[I_WEAR, I_WEAR], 0.0))
+
     def to_dict(self) -> dict:
         return {"mean": self.mean.tolist(), "cov": self.cov.tolist(),
                 "log_wear_noise": self.log_wear_noise, "converged": self.converged,
-                "repairs": self.repairs}
+                "repairs": self.repairs, "wear_state": "log"}
 
     @classmethod
     def from_dict(cls, d: dict) -> "FilterState":
-        return cls(mean=np.asarray(d["mean"], dtype=np.float64).reshape(N_STATE),
-                   cov=np.asarray(d["cov"], dtype=np.float64).reshape(N_STATE, N_STATE),
-                   log_wear_noise=float(d["log_wear_noise"]), converged=bool(d["converged"]),
+        mean = np.asarray(d["mean"], dtype=np.float64).reshape(N_STATE).copy()
+        cov = np.asarray(d["cov"], dtype=np.float64).reshape(N_STATE, N_STATE).copy()
+        log_rho = float(d["log_wear_noise"])
+        if d.get("wear_state") != "log":
+            # a state saved when the filter estimated w_b itself: same rate and relative spread
+            w = max(mean[I_WEAR], 1e-12)
+            mean[I_WEAR] = math.log(w)
+            cov[I_WEAR, :] /= w
+            cov[:, I_WEAR] /= w
+        return cls(mean=mean, cov=cov, log_wear_noise=log_rho, converged=bool(d["converged"]),
                    repairs=int(d.get("repairs", 0)))
 
 
@@ -345,12 +399,12 @@ def run_filter(x, p, log_rho, converged, t_prev, u_prev, t, theta_d, z_deg, mode
             q[0, 0] = tun[T_Q_THETA] * dt
             q[1, 1] = tun[T_Q_OMEGA] * dt
             q[2, 2] = tun[T_Q_FRICTION] * x[2] * x[2] * dt
-            q[3, 3] = (rho * x[3]) ** 2 * dt
+            q[3, 3] = rho * rho * dt  # random walk of log w_b
             if not ukf_step(x, p, q, prev_u, z_deg[k], r_var, dt, n_sub, model, lam, wm, wc,
                             sig, sig_f, work, vec):
                 repairs += 1
-            # variance control of w_b's relative spread (Daigle & Goebel 2013)
-            spread = math.sqrt(max(p[3, 3], 0.0)) / max(abs(x[3]), 1e-300)
+            # variance control of w_b's relative spread (Daigle & Goebel 2013): the std of log w_b
+            spread = math.sqrt(max(p[3, 3], 0.0))
             if not converged and spread <= tun[T_TARGET_INITIAL]:
                 converged = True
             target = tun[T_TARGET_FINAL] if converged else tun[T_TARGET_INITIAL]
@@ -367,12 +421,14 @@ def run_filter(x, p, log_rho, converged, t_prev, u_prev, t, theta_d, z_deg, mode
     return log_rho, converged, repairs, reacq
 
 
-def initial_filter_state(nominal_friction: float, tuning: FilterTuning) -> FilterState:
+def initial_filter_state(params: ValveParams, tuning: FilterTuning) -> FilterState:
     """Prior before the first sample; position and speed are set from the first measurement."""
-    mean = np.array([0.0, 0.0, nominal_friction, tuning.initial_wear_rate])
+    tuning = tuning.resolve(params)
+    nominal_friction = params.friction
+    mean = np.array([0.0, 0.0, nominal_friction, math.log(tuning.initial_wear_rate)])
     cov = np.diag([1e-4, tuning.initial_speed_std**2,
                    (tuning.initial_friction_rel_std * nominal_friction) ** 2,
-                   (tuning.initial_wear_rel_std * tuning.initial_wear_rate) ** 2])
+                   tuning.initial_wear_rel_std**2])
     return FilterState(mean=mean, cov=cov, log_wear_noise=math.log(tuning.initial_wear_noise),
                        converged=False)
 

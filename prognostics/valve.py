@@ -293,17 +293,17 @@ def advance_e(theta, omega, friction, resistance, theta_d, h, model, one_e_h):
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
 def lumped_transition(state, theta_d, dt, n_sub, model, out):
-    """Lumped-damage model over one sample period: state [theta, omega, b, w_b] -> out.
+    """Lumped-damage model over one sample period: state [theta, omega, b, log w_b] -> out.
 
     Resistance is held at its nominal value and b absorbs both wear modes; w_b is constant
-    (it changes only through process noise in the filter). Friction grows by eq. 16,
+    (it changes only through process noise in the filter, which estimates its logarithm). Friction grows by eq. 16,
     integrated exactly for each substep: b <- b * exp(w_b * integral omega^2); the motor's
     time constant is taken at the friction of the sample's start (b changes by ~1e-5 a sample).
     """
     theta = state[0]
     omega = state[1]
     b = state[2]
-    w = state[3]
+    w = math.exp(state[3])
     r = model[M_RESISTANCE]
     h = dt / n_sub
     tau = model[M_INERTIA] / (b + model[M_MOTOR_CONSTANT] ** 2 / r)
@@ -317,7 +317,7 @@ def lumped_transition(state, theta_d, dt, n_sub, model, out):
     out[0] = theta
     out[1] = omega
     out[2] = b
-    out[3] = w
+    out[3] = state[3]
 
 
 @njit(cache=True, fastmath=FASTMATH)
