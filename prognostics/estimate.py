@@ -99,7 +99,7 @@ class _Work:
     p: np.ndarray
     t_prev: float
     u_prev: float
-    out: tuple[np.ndarray, ...]  # omega, b, w, pbb, pww, dt
+    out: tuple[np.ndarray, ...]  # omega, b, log w, pbb, pll, dt, moving time
     kernel: tuple = ()  # log_rho, converged, repairs, reacquisitions
 
 
@@ -124,7 +124,7 @@ def _prepare(params: ValveParams, tuning: FilterTuning, estimate: ValveEstimate,
     return _Work(params=params, tuning=tuning, estimate=estimate, t=t, u=u, y=y, theta_d=theta_d,
                  x=estimate.filter.mean.copy(), p=estimate.filter.cov.copy(),
                  t_prev=math.nan if estimate.last_t is None else estimate.last_t, u_prev=float(u_prev),
-                 out=tuple(np.empty(n) for _ in range(6)))
+                 out=tuple(np.empty(n) for _ in range(7)))
 
 
 def _filter(work: _Work) -> _Work:
@@ -139,14 +139,15 @@ def _filter(work: _Work) -> _Work:
 
 def _finish(work: _Work) -> IngestResult:
     params, tuning, estimate, fs = work.params, work.tuning, work.estimate, work.estimate.filter
-    omega, b, log_w, pbb, pll, dt = work.out
+    omega, b, log_w, pbb, pll, dt, moving_s = work.out
     log_rho, converged, repairs, reacq = work.kernel
     w = np.exp(log_w)
     pww = w * w * pll  # first order in the spread of log w_b
     n = work.t.size
     cum_usage = estimate.usage.usage_s + np.cumsum(dt)
-    moving = np.abs(omega) > params.moving_threshold
-    usage = update_usage(estimate.usage, dt, moving, tuning.moving_block_s)
+    # f_m counts the model trajectory's moving time per substep: counting moving samples
+    # misses strokes shorter than the sample period (a 0.5 s logger sees most of them as one)
+    usage = update_usage(estimate.usage, dt, moving_s, tuning.moving_block_s)
 
     converged_usage_s = estimate.converged_usage_s
     if converged and converged_usage_s is None:
@@ -332,8 +333,13 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
     fraction = moving_fraction(estimate.usage, tuning.moving_block_s)
     slope = estimate.trend.slope(params, tuning.trend_min_span) if use_trend else 0.0
     cov_bw = prediction_covariance(fs, estimate.trend, slope, tuning)
+    mean_bw = fs.mean[2:4].copy()
+    if use_trend:
+        rate = estimate.trend.rate_at(float(fs.mean[2]), slope)
+        if rate is not None and rate > 0:
+            mean_bw[1] = math.log(rate)
     dist: RulDistribution = rul_distribution(
-        params, surrogate, fs.mean[2:4], cov_bw, fraction, estimate.usage_time_s,
+        params, surrogate, mean_bw, cov_bw, fraction, estimate.usage_time_s,
         trend_slope=slope, rul_cap_s=tuning.rul_cap_s, draws=draws)
     b_mean = float(fs.mean[2])
     if estimate.samples == 0:

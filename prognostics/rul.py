@@ -147,6 +147,14 @@ class WearTrend:
         r2 = cov * cov / (var_b * var_w)
         return cov / var_b * r2
 
+    def rate_at(self, b: float, slope: float) -> float | None:
+        """The trend line's wear rate at friction ``b`` (None until 30 points)."""
+        if self.n < 30:
+            return None
+        mb = self.sum_b / self.n
+        mw = self.sum_w / self.n
+        return mw + slope * (b - mb)
+
     def residual_wear_var(self, slope: float) -> float | None:
         """Variance of the w_b estimates about the trend line (None until 30 points)."""
         if self.n < 30:

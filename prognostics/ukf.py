@@ -337,27 +337,32 @@ def ukf_step(x, p, q, theta_d, z_deg, r_var, dt, n_sub, model, lam, wm, wc, sig,
     dt with ``n_sub`` substeps at set-point theta_d, then the update with z_deg.
 
     x (4,), p (4, 4), q (4, 4) process noise of this step; sig, sig_f (9, 4), work (4, 4) and
-    vec (4,) are scratch. Returns False when p had to be repaired before drawing sigma points.
+    vec (4,) are scratch. Returns (False when p had to be repaired before drawing sigma points,
+    the moving time of the prior mean's trajectory over dt, s).
     """
     ok = sigma_points(x, p, lam, sig, work)
     if not ok:
         repair_covariance(p)
         sigma_points(x, p, lam, sig, work)
-    # the points along the last Cholesky column (n and 2n) differ from the centre only in w_b
-    for i in range(2 * N_STATE + 1):
+    moving_s = lumped_transition(sig[0], theta_d, dt, n_sub, model, sig_f[0])
+    for i in range(1, 2 * N_STATE + 1):
         lumped_transition(sig[i], theta_d, dt, n_sub, model, sig_f[i])
     unscented_update(x, p, q, sig_f, z_deg, r_var, wm, wc, vec)
-    return ok
+    return ok, moving_s
 
 
 @njit(cache=True, nogil=True, fastmath=FASTMATH)
 def run_filter(x, p, log_rho, converged, t_prev, u_prev, t, theta_d, z_deg, model, tun, lam, wm, wc,
-               omega_out, b_out, w_out, pbb_out, pww_out, dt_out):
+               omega_out, b_out, w_out, pbb_out, pww_out, dt_out, moving_out):
     """Filter a batch in place; returns (log_rho, converged, repairs, reacquisitions).
+
+    Per sample k: speed, b, log w_b and their variances, the usage time ending at k
+    (``dt_out``, 0 after a gap or at the start) and the moving time of the model's mean
+    trajectory over it (``moving_out``, counted per substep, so sample periods longer than a
+    stroke do not hide motion).
 
     ``t_prev`` is NaN before the first sample ever. The command in effect over
     (t[k-1], t[k]] is the one logged at t[k-1] (``u_prev`` carries it across batches).
-    ``dt_out[k]`` is the usage time ending at sample k (0 after a gap or at the start).
     """
     n_state = N_STATE
     if x.shape[0] != N_STATE or p.shape[0] != N_STATE or p.shape[1] != N_STATE:
@@ -392,6 +397,7 @@ def run_filter(x, p, log_rho, converged, t_prev, u_prev, t, theta_d, z_deg, mode
             p[0, 0] = r_var * (math.pi / 180.0) ** 2
             p[1, 1] = tun[T_OMEGA0_VAR]
             dt_out[k] = 0.0
+            moving_out[k] = 0.0
             reacq += 1
         else:
             n_sub = max(1, int(math.ceil(dt / max_sub - 1e-9)))
@@ -400,9 +406,11 @@ def run_filter(x, p, log_rho, converged, t_prev, u_prev, t, theta_d, z_deg, mode
             q[1, 1] = tun[T_Q_OMEGA] * dt
             q[2, 2] = tun[T_Q_FRICTION] * x[2] * x[2] * dt
             q[3, 3] = rho * rho * dt  # random walk of log w_b
-            if not ukf_step(x, p, q, prev_u, z_deg[k], r_var, dt, n_sub, model, lam, wm, wc,
-                            sig, sig_f, work, vec):
+            ok, moving_s = ukf_step(x, p, q, prev_u, z_deg[k], r_var, dt, n_sub, model, lam, wm, wc,
+                                    sig, sig_f, work, vec)
+            if not ok:
                 repairs += 1
+            moving_out[k] = moving_s
             # variance control of w_b's relative spread (Daigle & Goebel 2013): the std of log w_b
             spread = math.sqrt(max(p[3, 3], 0.0))
             if not converged and spread <= tun[T_TARGET_INITIAL]:

@@ -30,8 +30,8 @@ COMMAND_SPAN_MA = 16.0
 FASTMATH = {"contract", "reassoc", "arcp", "nsz"}
 
 # Layout of the packed model vector handed to compiled kernels.
-M_INERTIA, M_MOTOR_CONSTANT, M_RESISTANCE, M_FRICTION, M_SUPPLY_VOLTAGE, M_DEADBAND = range(6)
-MODEL_VECTOR_SIZE = 6
+M_INERTIA, M_MOTOR_CONSTANT, M_RESISTANCE, M_FRICTION, M_SUPPLY_VOLTAGE, M_DEADBAND, M_MOVING_THRESHOLD = range(7)
+MODEL_VECTOR_SIZE = 7
 
 
 @dataclass(frozen=True, slots=True)
@@ -109,7 +109,7 @@ class ValveParams:
         return self.inertia / (self.friction + self.motor_constant**2 / self.resistance)
 
     def model_vector(self) -> np.ndarray:
-        """Packed float64 vector for the compiled kernels, shape (6,) (read-only, cached)."""
+        """Packed float64 vector for the compiled kernels, shape (7,) (read-only, cached)."""
         return _model_vector(self)
 
     def as_dict(self) -> dict[str, float]:
@@ -118,8 +118,8 @@ class ValveParams:
 
 @lru_cache(maxsize=1024)
 def _model_vector(p: ValveParams) -> np.ndarray:
-    v = np.array([p.inertia, p.motor_constant, p.resistance, p.friction, p.supply_voltage, p.deadband],
-                 dtype=np.float64)
+    v = np.array([p.inertia, p.motor_constant, p.resistance, p.friction, p.supply_voltage, p.deadband,
+                  p.moving_threshold], dtype=np.float64)
     v.setflags(write=False)
     return v
 
@@ -299,6 +299,8 @@ def lumped_transition(state, theta_d, dt, n_sub, model, out):
     (it changes only through process noise in the filter, which estimates its logarithm). Friction grows by eq. 16,
     integrated exactly for each substep: b <- b * exp(w_b * integral omega^2); the motor's
     time constant is taken at the friction of the sample's start (b changes by ~1e-5 a sample).
+    Returns the moving time of the trajectory: the substeps that end with |omega| above the
+    model's moving threshold, s.
     """
     theta = state[0]
     omega = state[1]
@@ -309,8 +311,12 @@ def lumped_transition(state, theta_d, dt, n_sub, model, out):
     tau = model[M_INERTIA] / (b + model[M_MOTOR_CONSTANT] ** 2 / r)
     one_e = -math.expm1(-h / tau)
     b_motor = b
+    threshold = model[M_MOVING_THRESHOLD]
+    moving_s = 0.0
     for _ in range(n_sub):
         theta, omega, int_w2, _ = advance_e(theta, omega, b_motor, r, theta_d, h, model, one_e)
+        if abs(omega) > threshold:
+            moving_s += h
         g = w * int_w2
         # exp(g) - 1 by its series when tiny (the usual case: g ~ 1e-5 per sample)
         b = b * (1.0 + g * (1.0 + 0.5 * g * (1.0 + g / 3.0))) if abs(g) < 1e-4 else b * math.exp(g)
@@ -318,6 +324,7 @@ def lumped_transition(state, theta_d, dt, n_sub, model, out):
     out[1] = omega
     out[2] = b
     out[3] = state[3]
+    return moving_s
 
 
 @njit(cache=True, fastmath=FASTMATH)
