@@ -297,7 +297,8 @@ def _set_variance(cov: np.ndarray, i: int, var: float) -> None:
         cov[i, i] = var
 
 
-def prediction_covariance(fs: FilterState, trend: WearTrend, slope: float, tuning: FilterTuning) -> np.ndarray:
+def prediction_covariance(params: ValveParams, fs: FilterState, trend: WearTrend, slope: float,
+                          tuning: FilterTuning) -> np.ndarray:
     """Covariance of (b, w_b) for prediction, (2, 2).
 
     Variance control holds w_b's spread at a set relative level to keep the filter tracking;
@@ -314,8 +315,21 @@ def prediction_covariance(fs: FilterState, trend: WearTrend, slope: float, tunin
         _set_variance(cov, 0, var_b)
     resid = trend.residual_wear_var(slope)
     if resid is not None:
+        # The trend line averages the filter's wander over its history: its error shrinks with
+        # the number of independent stretches in it, the history's usage span over the
+        # filter's memory for w_b (the time its controlled spread takes to build up from the
+        # random walk's noise: spread^2 / rho^2).
+        rho2 = math.exp(2.0 * fs.log_wear_noise)
+        memory_s = tuning.target_spread_final**2 / max(rho2, 1e-300)
+        independent = max(trend.n * tuning.trend_interval_s / memory_s, 1.0)
         # the filter carries log w_b: a relative variance of w_b is a variance of log w_b
-        var_log_w = max(resid / fs.wear_rate**2, tuning.min_wear_rel_std**2)
+        var_log_w = max(resid / fs.wear_rate**2 / independent, tuning.min_wear_rel_std**2)
+        # the trend's slope is uncertain too: its error moves the mean rate over the rest of the
+        # life by half its effect at EOL
+        slope_var = trend.slope_var(resid, independent)
+        if slope_var is not None and slope != 0.0:
+            reach = 0.5 * max(params.eol_friction - fs.mean[2], 0.0) / fs.wear_rate
+            var_log_w += slope_var * reach * reach
         if var_log_w < cov[1, 1]:
             _set_variance(cov, 1, var_log_w)
     return cov
@@ -332,7 +346,7 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
     fs = estimate.filter
     fraction = moving_fraction(estimate.usage, tuning.moving_block_s)
     slope = estimate.trend.slope(params, tuning.trend_min_span) if use_trend else 0.0
-    cov_bw = prediction_covariance(fs, estimate.trend, slope, tuning)
+    cov_bw = prediction_covariance(params, fs, estimate.trend, slope, tuning)
     mean_bw = fs.mean[2:4].copy()
     if use_trend:
         rate = estimate.trend.rate_at(float(fs.mean[2]), slope)

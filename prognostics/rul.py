@@ -130,8 +130,8 @@ class WearTrend:
     pending_s: float = 0.0  # usage time since the last recorded point
 
     def slope(self, params: ValveParams, min_span: float) -> float:
-        """d w_b / d b, shrunk towards 0 by the squared correlation; 0 until the friction
-        estimates span ``min_span`` of the way from new to EOL."""
+        """d w_b / d b by least squares; 0 until the friction estimates span ``min_span`` of the
+        way from new to EOL (its uncertainty is ``slope_var``, which the predictor draws in)."""
         if self.n < 20:
             return 0.0
         mb = self.sum_b / self.n
@@ -144,8 +144,7 @@ class WearTrend:
         span = math.sqrt(12.0 * var_b)  # the range of a uniformly covered interval
         if span < min_span * (params.eol_friction - params.friction):
             return 0.0
-        r2 = cov * cov / (var_b * var_w)
-        return cov / var_b * r2
+        return cov / var_b
 
     def rate_at(self, b: float, slope: float) -> float | None:
         """The trend line's wear rate at friction ``b`` (None until 30 points)."""
@@ -154,6 +153,17 @@ class WearTrend:
         mb = self.sum_b / self.n
         mw = self.sum_w / self.n
         return mw + slope * (b - mb)
+
+    def slope_var(self, residual_var: float, independent: float) -> float | None:
+        """Variance of the slope's estimate from ``independent`` stretches of history whose
+        w_b scatters by ``residual_var`` about the line (None until 30 points)."""
+        if self.n < 30:
+            return None
+        mb = self.sum_b / self.n
+        var_b = self.sum_bb / self.n - mb * mb
+        if var_b <= 0:
+            return None
+        return residual_var / (independent * var_b)
 
     def residual_wear_var(self, slope: float) -> float | None:
         """Variance of the w_b estimates about the trend line (None until 30 points)."""

@@ -63,7 +63,7 @@ class FilterTuning:
     sigma_alpha: float = 1.0
     sigma_beta: float = 2.0
     sigma_kappa: float = 0.0
-    moving_block_s: float = 600.0  # block length for the moving-fraction spread, s
+    moving_block_s: float = 120.0  # block length for the moving-fraction spread, s
     trend_interval_s: float = 10.0  # usage time between wear-trend samples, s
     trend_warmup_s: float = 600.0  # usage time after convergence before the trend records, s
     trend_min_span: float = 0.1  # friction span (share of new-to-EOL) before the trend is used

@@ -16,7 +16,7 @@ from scipy import special
 
 # Until blocks are available, one independent observation of "moving or not" per this many
 # seconds of usage is assumed (a few strokes).
-PRIOR_CORRELATION_S = 60.0
+PRIOR_CORRELATION_S = 20.0
 # probabilities at evenly spaced normal scores: dense in the tails, where RUL percentiles look
 _PPF_GRID = special.ndtr(np.linspace(-4.5, 4.5, 19))
 
