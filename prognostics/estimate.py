@@ -254,9 +254,9 @@ class Prognosis:
     rul_s: Summary
     rul_full_motion_s: Summary
     eol_usage_s: Summary
-    converged: bool
-    converged_usage_s: float | None
-    status: str  # no_data | converging | tracking | end_of_life
+    converged: bool  # the prediction comes from the wear trend: the estimate is usable
+    converged_usage_s: float | None  # usage time at which the filter's w_b spread reached 50%
+    status: str  # no_data | learning | tracking | end_of_life
     in_domain: bool
     unbounded_fraction: float
     trend_slope: float
@@ -340,28 +340,33 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
             draws: tuple[np.ndarray, np.ndarray] | None = None) -> Prognosis:
     """RUL/EOL of one valve from its estimate (constant work per call).
 
-    ``use_trend=False`` gives the paper's prediction (constant wear rate, eq. 26).
+    ``use_trend=False`` gives the paper's prediction: the filter's latest w_b and covariance,
+    constant wear rate (eq. 26).
     """
     tuning = tuning.resolve(params)
     fs = estimate.filter
     fraction = moving_fraction(estimate.usage, tuning.moving_block_s)
     slope = estimate.trend.slope(params, tuning.trend_min_span) if use_trend else 0.0
-    cov_bw = prediction_covariance(params, fs, estimate.trend, slope, tuning)
+    # the paper's prediction draws from the filter's own covariance
+    cov_bw = prediction_covariance(params, fs, estimate.trend, slope, tuning) if use_trend else fs.cov[2:4, 2:4]
     mean_bw = fs.mean[2:4].copy()
-    if use_trend:
-        rate = estimate.trend.rate_at(float(fs.mean[2]), slope)
-        if rate is not None and rate > 0:
-            mean_bw[1] = math.log(rate)
+    rate = estimate.trend.rate_at(float(fs.mean[2]), slope) if fs.converged else None
+    use_trend_line = rate is not None and rate > 0
+    if use_trend and use_trend_line:
+        mean_bw[1] = math.log(rate)
     dist: RulDistribution = rul_distribution(
         params, surrogate, mean_bw, cov_bw, fraction, estimate.usage_time_s,
         trend_slope=slope, rul_cap_s=tuning.rul_cap_s, draws=draws)
     b_mean = float(fs.mean[2])
+    # the estimate is usable once the prediction's wear rate comes from the trend line (the
+    # filter has converged and its history is long enough); before that it is served, flagged
+    usable = use_trend_line
     if estimate.samples == 0:
         status = "no_data"
     elif b_mean >= params.eol_friction:
         status = "end_of_life"
-    elif not fs.converged:
-        status = "converging"
+    elif not usable:
+        status = "learning"
     else:
         status = "tracking"
     speed = float(params.steady_speed(b_mean))
@@ -373,7 +378,7 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
         steady_speed_std=dist.steady_speed_std, stroke_time_s=stroke_time_s(params, speed),
         max_stroke_time_s=params.max_stroke_time_s, rul_s=dist.rul_s,
         rul_full_motion_s=dist.rul_full_motion_s, eol_usage_s=dist.eol_usage_s,
-        converged=fs.converged, converged_usage_s=estimate.converged_usage_s, status=status,
+        converged=usable, converged_usage_s=estimate.converged_usage_s, status=status,
         in_domain=dist.in_domain_fraction >= 0.99 if surrogate is not None else False,
         unbounded_fraction=dist.unbounded_fraction, trend_slope=slope)
 

@@ -1,5 +1,6 @@
-"""Evaluation harness: run the paper's scenarios through the same ingest/predict path the
-service uses, and score the predictions against the simulator's ground truth.
+"""Evaluation harness: run the paper's scenarios, and whole lives of randomly drawn valve
+types, through the same ingest/predict path the service uses, and score the predictions
+against the simulator's ground truth.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import numpy as np
 
 from prognostics import metrics
 from prognostics.estimate import ingest, initial_estimate, predict
+from prognostics.family import ValveType, draw_family
 from prognostics.simulate import Scenario, Simulation, paper_scenarios, simulate
 from prognostics.surrogate import SurrogateFit, fit_surrogate
 from prognostics.ukf import FilterTuning
@@ -30,6 +32,7 @@ class PredictionTrace:
     rul_p05: np.ndarray
     rul_p50: np.ndarray
     rul_p95: np.ndarray
+    converged: np.ndarray  # (m,) bool: the prognosis flagged the estimate usable
 
 
 @dataclass(frozen=True, slots=True)
@@ -56,7 +59,16 @@ def _score(trace: PredictionTrace, rul_true: np.ndarray, eol_true: float) -> dic
     ok = metrics.within_alpha(trace.rul_mean, rul_true, ALPHA)
     upto = trace.usage_s <= WINDOW[1] * eol_true
     conv = metrics.convergence_time(trace.usage_s[upto], ok[upto])
+    steady = metrics.steadiness(trace.usage_s, trace.rul_mean, rul_true)[mask[1:] & mask[:-1]]
+    flagged = trace.converged & upto
+    flagged_at = trace.usage_s[np.flatnonzero(trace.converged)[0]] if trace.converged.any() else float("inf")
     return {
+        "steadiness90": float(np.percentile(steady, 90)) if steady.size else float("nan"),
+        "convergence_fraction": conv / eol_true,
+        # what the prognosis's `converged` flag means: the share of flagged predictions (up to
+        # 90% of life) inside alpha, and when the flag first went up
+        "converged_in_alpha": float(np.mean(ok[flagged])) if flagged.any() else float("nan"),
+        "converged_flag_fraction": flagged_at / eol_true,
         "in_alpha": float(np.mean(ok[mask])),
         "coverage90": metrics.interval_coverage(trace.rul_p05[mask], trace.rul_p95[mask], rul_true[mask]),
         "rel_width90": metrics.relative_width(trace.rul_p05[mask], trace.rul_p95[mask], rul_true[mask]),
@@ -91,15 +103,16 @@ def run_scenario(scenario: Scenario, params: ValveParams, tuning: FilterTuning, 
         fr[s:e], fr_var[s:e], wr[s:e], wr_var[s:e] = res.friction, res.friction_var, res.wear_rate, res.wear_rate_var
         us[s:e] = res.usage_time_s
         r, q = prog.rul_s, paper.rul_s
-        rows.append((est.usage_time_s, r.mean, r.p05, r.p50, r.p95))
-        paper_rows.append((est.usage_time_s, q.mean, q.p05, q.p50, q.p95))
+        rows.append((est.usage_time_s, r.mean, r.p05, r.p50, r.p95, prog.converged))
+        paper_rows.append((est.usage_time_s, q.mean, q.p05, q.p50, q.p95, prog.converged))
         fm_rows.append((prog.moving_fraction.mean, prog.moving_fraction.p05, prog.moving_fraction.p95))
         if progress is not None:
             progress(e / n)
 
     def trace(rs: list) -> PredictionTrace:
         a = np.asarray(rs)
-        return PredictionTrace(usage_s=a[:, 0], rul_mean=a[:, 1], rul_p05=a[:, 2], rul_p50=a[:, 3], rul_p95=a[:, 4])
+        return PredictionTrace(usage_s=a[:, 0], rul_mean=a[:, 1], rul_p05=a[:, 2], rul_p50=a[:, 3], rul_p95=a[:, 4],
+                               converged=a[:, 5] > 0.5)
 
     tr, ptr = trace(rows), trace(paper_rows)
     eol = float(sim.truth.eol_s)
@@ -156,3 +169,63 @@ def evaluate(params: ValveParams | None = None, tuning: FilterTuning | None = No
         cb = (lambda f, name=name: progress(name, f)) if progress is not None else None
         results[name] = run_scenario(scenarios[name], params, tuning, surrogate, seed=seed + i, progress=cb)
     return Evaluation(results=results, surrogate=surrogate)
+
+
+# figures summarised over a family: (key, which end is the worst)
+FAMILY_FIGURES = (("in_alpha", "min"), ("coverage90", "extreme"), ("rel_width90", "max"),
+                  ("steadiness90", "max"), ("convergence_fraction", "max"), ("converged_in_alpha", "min"))
+
+
+@dataclass(frozen=True, slots=True)
+class FamilyEvaluation:
+    """Whole simulated lives of randomly drawn valve types (prognostics.family)."""
+
+    seed: int
+    types: list[ValveType]
+    results: list[ScenarioResult]
+
+    def summary(self) -> dict:
+        """Per type, then the worst and median of every figure (ours and the paper's eq. 26)."""
+        rows = []
+        for vt, r in zip(self.types, self.results):
+            m = r.metrics
+            rows.append({**vt.describe(), **{k: m[k] for k in
+                        ("in_alpha", "coverage90", "rel_width90", "steadiness90", "convergence_fraction",
+                         "converged_in_alpha", "converged_flag_fraction", "eol_true_s",
+                         "true_moving_fraction", "estimated_moving_fraction", "realtime_factor")},
+                         "paper": {k: m["paper"][k] for k in ("in_alpha", "coverage90", "rel_width90",
+                                                               "steadiness90", "convergence_fraction")}})
+        return {"seed": self.seed, "types": rows, "worst": _aggregate(rows, worst=True),
+                "median": _aggregate(rows, worst=False)}
+
+
+def _aggregate(rows: list[dict], *, worst: bool) -> dict:
+    out: dict = {"paper": {}}
+    for key, end in FAMILY_FIGURES:
+        for target, source in ((out, rows), (out["paper"], [r["paper"] for r in rows])):
+            vals = np.array([r[key] for r in source if key in r], dtype=np.float64)
+            vals = vals[np.isfinite(vals)] if key != "convergence_fraction" else vals
+            if not vals.size:
+                continue
+            if not worst:
+                target[key] = float(np.median(vals))
+            elif end == "extreme":  # a coverage is worst where it is furthest from 90%
+                target[key] = float(vals[np.argmax(np.abs(vals - 0.9))])
+            else:
+                target[key] = float(vals.min() if end == "min" else vals.max())
+    return out
+
+
+def evaluate_family(n: int, seed: int, tuning: FilterTuning | None = None, *, batch_s: float = 60.0,
+                    progress: Callable[[int, float], None] | None = None) -> FamilyEvaluation:
+    """Draw ``n`` valve types of family ``seed`` and run each one's whole life, predicting after
+    every ``batch_s`` batch (loggers upload a minute at a time)."""
+    tuning = tuning or FilterTuning()
+    types = draw_family(n, seed)
+    results = []
+    for i, vt in enumerate(types):
+        surrogate = fit_surrogate(vt.params)
+        cb = (lambda f, i=i: progress(i, f)) if progress is not None else None
+        results.append(run_scenario(vt.scenario, vt.params, tuning, surrogate, seed=seed * 1000 + i,
+                                    batch_s=batch_s, progress=cb))
+    return FamilyEvaluation(seed=seed, types=types, results=results)

@@ -52,3 +52,12 @@ def interval_coverage(lo: np.ndarray, hi: np.ndarray, truth: np.ndarray) -> floa
 def relative_width(lo: np.ndarray, hi: np.ndarray, truth: np.ndarray) -> float:
     """Median of (hi - lo) / truth."""
     return float(np.median((np.asarray(hi) - np.asarray(lo)) / np.asarray(truth)))
+
+
+def steadiness(t_pred: np.ndarray, rul_pred: np.ndarray, rul_true: np.ndarray) -> np.ndarray:
+    """|RUL_k+1 - (RUL_k - (t_k+1 - t_k))| / true RUL_k+1 for consecutive predictions, shape (n-1,):
+    how far each prediction moved beyond the usage time that passed, relative to the truth."""
+    t_pred = np.asarray(t_pred, dtype=np.float64)
+    rul_pred = np.asarray(rul_pred, dtype=np.float64)
+    expected = rul_pred[:-1] - np.diff(t_pred)
+    return np.abs(rul_pred[1:] - expected) / np.asarray(rul_true, dtype=np.float64)[1:]

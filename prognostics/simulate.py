@@ -217,6 +217,15 @@ def simulate(scenario: Scenario, params: ValveParams | None = None, *,
     return Simulation(scenario=scenario, params=params, telemetry=telemetry, truth=truth)
 
 
+def paper_nominal_params() -> ValveParams:
+    """The paper's nominal actuator: 24 V, b = 1 N m s/rad, R = 10 ohm, about 0.2 rad/s at full
+    voltage when new, end of life when a 90-degree stroke takes four times as long (0.05 rad/s).
+    K solves 24 K / (K^2 + 10) = 0.2; J gives a 0.01 s mechanical time constant."""
+    k = (120.0 - math.sqrt(120.0**2 - 40.0)) / 2.0
+    return ValveParams(inertia=0.01, motor_constant=k, resistance=10.0, friction=1.0, supply_voltage=24.0,
+                       deadband=0.02, min_steady_speed=0.05, position_noise=0.2)
+
+
 def paper_scenarios(params: ValveParams | None = None) -> dict[str, Scenario]:
     """The four scenarios of the paper's section 6 for ``params``.
 
