@@ -116,6 +116,13 @@ def test_prognosis_fields_and_status(sim):
     empty = predict(P, T, fit, initial_estimate(P, T))
     assert empty.status == "no_data"
     est = run(initial_estimate(P, T), sim.telemetry, [])
+    early = predict(P, T, fit, est)
+    # 900 s in: the filter has converged, the trend's history (from 600 s after that) is short
+    assert est.filter.converged and est.trend.n < 30
+    assert early.status == "learning" and not early.converged and math.isfinite(early.rul_s.p50)
+    longer = simulate(Scenario("s", 2e-3, 0.0, 0.7, duration_s=2400.0), P, rng=np.random.default_rng(7))
+    est = run(initial_estimate(P, T), longer.telemetry, [])
+    assert est.trend.n >= 30
     d = predict(P, T, fit, est).as_dict()
     assert d["status"] == "tracking" and d["converged"]
     for key in ("rul_s", "rul_full_motion_s", "eol_usage_s"):

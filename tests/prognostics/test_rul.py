@@ -31,7 +31,7 @@ def test_trend_integral_reduces_to_the_constant_rate_life():
 
 
 def test_narrow_distribution_maps_to_direct_simulation_divided_by_f_m():
-    mean = np.array([1.2, 1e-3])
+    mean = np.array([1.2, np.log(1e-3)])  # (b, log w_b), as the filter carries them
     cov = np.diag([1e-12, 1e-16])
     d = rul_distribution(P, FIT, mean, cov, fraction(0.5), usage_time_s=100.0)
     direct = simulate_to_eol(1.2, 1e-3, P.model_vector(), P.min_steady_speed, 1e12)
@@ -42,11 +42,11 @@ def test_narrow_distribution_maps_to_direct_simulation_divided_by_f_m():
 
 
 def test_spread_in_w_gives_skewed_percentiles_that_match_monte_carlo():
-    mean = np.array([1.2, 1e-3])
-    cov = np.diag([1e-6, (0.1e-3) ** 2])
+    mean = np.array([1.2, np.log(1e-3)])
+    cov = np.diag([1e-6, 0.1**2])
     d = rul_distribution(P, FIT, mean, cov, fraction(1.0 - 1e-6), usage_time_s=0.0)
     rng = np.random.default_rng(9)
-    w = rng.normal(1e-3, 0.1e-3, 200_000)
+    w = np.exp(rng.normal(np.log(1e-3), 0.1, 200_000))
     b = rng.normal(1.2, 1e-3, 200_000)
     mc = quasi_steady_life_integral(P, b) / w
     assert d.rul_full_motion_s.p05 == pytest.approx(np.percentile(mc, 5), rel=0.02)
@@ -54,29 +54,37 @@ def test_spread_in_w_gives_skewed_percentiles_that_match_monte_carlo():
     assert d.rul_full_motion_s.p95 - d.rul_full_motion_s.p50 > d.rul_full_motion_s.p50 - d.rul_full_motion_s.p05
 
 
-def test_non_positive_wear_draws_are_capped_and_counted():
-    d = rul_distribution(P, FIT, np.array([1.2, 1e-4]), np.diag([1e-8, (2e-4) ** 2]), fraction(0.9),
-                         usage_time_s=0.0, rul_cap_s=1e8)
-    assert 0.2 < d.unbounded_fraction < 0.45  # P(w <= 0) = P(z <= -0.5) ~ 0.31
+def test_every_wear_draw_wears_and_a_trend_that_stops_wear_is_capped_and_counted():
+    # a spread of 200% in w_b: through its logarithm no draw is ever <= 0
+    wide = rul_distribution(P, FIT, np.array([1.2, np.log(1e-4)]), np.diag([1e-8, 2.0**2]), fraction(0.9),
+                            usage_time_s=0.0, rul_cap_s=1e12)
+    assert wide.unbounded_fraction == 0.0 and wide.rul_s.p95 < 1e12
+    # a falling rate reaches zero before EOL for the draws whose rate is below
+    # -slope * (b_eol - b) = 2e-4 * (1.975 - 1.2) = 1.55e-4: P(log w < log 1.55e-4) = P(z < 0.44) ~ 0.67
+    d = rul_distribution(P, FIT, np.array([1.2, np.log(1e-4)]), np.diag([1e-8, 1.0]), fraction(0.9),
+                         usage_time_s=0.0, trend_slope=-2e-4, rul_cap_s=1e8)
+    z = (np.log(-(-2e-4) * (P.eol_friction - 1.2)) - np.log(1e-4)) / 1.0
+    from scipy.stats import norm
+    assert d.unbounded_fraction == pytest.approx(norm.cdf(z), abs=0.03)
     assert d.rul_s.p95 == 1e8
 
 
 def test_past_threshold_is_zero_rul():
-    d = rul_distribution(P, FIT, np.array([P.eol_friction * 1.05, 1e-3]), np.diag([1e-10, 1e-12]),
+    d = rul_distribution(P, FIT, np.array([P.eol_friction * 1.05, np.log(1e-3)]), np.diag([1e-10, 1e-6]),
                          fraction(0.8), usage_time_s=5.0)
     assert d.rul_s.p95 == 0.0 and d.eol_usage_s.mean == 5.0
 
 
 def test_outside_the_surrogate_domain_falls_back_to_algorithm1():
     w = 0.5  # above the fitted domain's 0.1
-    d = rul_distribution(P, FIT, np.array([1.0, w]), np.diag([1e-12, 1e-12]), fraction(1 - 1e-6), 0.0)
+    d = rul_distribution(P, FIT, np.array([1.0, np.log(w)]), np.diag([1e-12, 1e-12]), fraction(1 - 1e-6), 0.0)
     assert d.in_domain_fraction == 0.0
     direct = simulate_to_eol(1.0, w, P.model_vector(), P.min_steady_speed, 1e12)
     assert d.rul_full_motion_s.p50 == pytest.approx(direct, rel=1e-3)
 
 
 def test_uncertain_f_m_widens_the_corrected_rul():
-    mean, cov = np.array([1.2, 1e-3]), np.diag([1e-10, 1e-14])
+    mean, cov = np.array([1.2, np.log(1e-3)]), np.diag([1e-10, 1e-8])
     sure = rul_distribution(P, FIT, mean, cov, fraction(0.5), 0.0)
     unsure = rul_distribution(P, FIT, mean, cov, fraction(0.5, conc=20.0), 0.0)
     assert unsure.rul_s.p95 - unsure.rul_s.p05 > 5 * (sure.rul_s.p95 - sure.rul_s.p05)
