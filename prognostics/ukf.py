@@ -23,6 +23,9 @@ from prognostics.valve import DEG_PER_RAD, FASTMATH, ValveParams, lumped_transit
 N_STATE = 4
 I_THETA, I_OMEGA, I_FRICTION, I_WEAR = range(N_STATE)
 
+# Innovations beyond this many standard deviations do not update the damage states.
+GATE_SIGMA = 5.0
+
 # Layout of the packed tuning vector handed to the compiled loop.
 (T_Q_THETA, T_Q_OMEGA, T_Q_FRICTION, T_MEAS_VAR, T_GAP, T_MAX_SUBSTEP, T_OMEGA0_VAR,
  T_TARGET_INITIAL, T_TARGET_FINAL, T_VC_GAIN, T_LOG_RHO_MIN, T_LOG_RHO_MAX) = range(12)
@@ -299,7 +302,8 @@ def unscented_update(x, p, q, sig_f, z_deg, r_var, wm, wc, pxz):
     The update reuses the propagated points (filterpy 1.4.5's behaviour): the innovation
     variance and cross covariance come from the points' spread, without Q. The measurement is
     linear in theta, so both are read off the first row of the points' covariance. ``sig_f``
-    is overwritten with the deviations from the mean; pxz (n,) is scratch.
+    is overwritten with the deviations from the mean; pxz (n,) is scratch. An innovation beyond
+    GATE_SIGMA standard deviations updates theta and omega only.
     """
     n = N_STATE
     m = 2 * N_STATE + 1
@@ -322,6 +326,11 @@ def unscented_update(x, p, q, sig_f, z_deg, r_var, wm, wc, pxz):
     for a in range(n):
         pxz[a] = c * p[0, a]
     innovation = z_deg - c * x[0]
+    if innovation * innovation > GATE_SIGMA * GATE_SIGMA * s_zz:
+        # an innovation the model cannot explain (a command logged after the valve had
+        # started, a knock on the sensor) corrects position and speed but not the damage
+        for a in range(2, n):
+            pxz[a] = 0.0
     for a in range(n):
         x[a] += pxz[a] / s_zz * innovation
     for a in range(n):
@@ -351,6 +360,22 @@ def ukf_step(x, p, q, theta_d, z_deg, r_var, dt, n_sub, model, lam, wm, wc, sig,
     return ok, moving_s
 
 
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _reacquire(x, p, z_deg, r_var, omega0_var):
+    """Position from the measurement, speed at rest, both uncorrelated with the damage."""
+    x[0] = z_deg * math.pi / 180.0
+    x[1] = 0.0
+    for j in range(2, N_STATE):
+        p[0, j] = 0.0
+        p[j, 0] = 0.0
+        p[1, j] = 0.0
+        p[j, 1] = 0.0
+    p[0, 1] = 0.0
+    p[1, 0] = 0.0
+    p[0, 0] = r_var * (math.pi / 180.0) ** 2
+    p[1, 1] = omega0_var
+
+
 @njit(cache=True, nogil=True, fastmath=FASTMATH)
 def run_filter(x, p, log_rho, converged, t_prev, u_prev, t, theta_d, z_deg, model, tun, lam, wm, wc,
                omega_out, b_out, w_out, pbb_out, pww_out, dt_out, moving_out):
@@ -373,6 +398,8 @@ def run_filter(x, p, log_rho, converged, t_prev, u_prev, t, theta_d, z_deg, mode
     work = np.empty((n_state, n_state))
     vec = np.empty(n_state)
     q = np.zeros((n_state, n_state))
+    x_keep = np.empty(n_state)
+    p_keep = np.empty((n_state, n_state))
     gap = tun[T_GAP]
     max_sub = tun[T_MAX_SUBSTEP]
     r_var = tun[T_MEAS_VAR]
@@ -384,18 +411,7 @@ def run_filter(x, p, log_rho, converged, t_prev, u_prev, t, theta_d, z_deg, mode
     for k in range(t.shape[0]):
         dt = t[k] - prev_t
         if not (dt <= gap):  # first sample ever, or a gap: re-acquire position and speed
-            x[0] = z_deg[k] * math.pi / 180.0
-            x[1] = 0.0
-            for j in range(n_state):
-                if j > 1:
-                    p[0, j] = 0.0
-                    p[j, 0] = 0.0
-                    p[1, j] = 0.0
-                    p[j, 1] = 0.0
-            p[0, 1] = 0.0
-            p[1, 0] = 0.0
-            p[0, 0] = r_var * (math.pi / 180.0) ** 2
-            p[1, 1] = tun[T_OMEGA0_VAR]
+            _reacquire(x, p, z_deg[k], r_var, tun[T_OMEGA0_VAR])
             dt_out[k] = 0.0
             moving_out[k] = 0.0
             reacq += 1
@@ -406,10 +422,31 @@ def run_filter(x, p, log_rho, converged, t_prev, u_prev, t, theta_d, z_deg, mode
             q[1, 1] = tun[T_Q_OMEGA] * dt
             q[2, 2] = tun[T_Q_FRICTION] * x[2] * x[2] * dt
             q[3, 3] = rho * rho * dt  # random walk of log w_b
+            for i in range(n_state):
+                x_keep[i] = x[i]
+                for j in range(n_state):
+                    p_keep[i, j] = p[i, j]
             ok, moving_s = ukf_step(x, p, q, prev_u, z_deg[k], r_var, dt, n_sub, model, lam, wm, wc,
                                     sig, sig_f, work, vec)
             if not ok:
                 repairs += 1
+            finite = True
+            for i in range(n_state):
+                for j in range(n_state):
+                    if not math.isfinite(p[i, j]):
+                        finite = False
+                if not math.isfinite(x[i]):
+                    finite = False
+            if not finite:
+                # a measurement the model cannot follow (e.g. a command logged late): keep the
+                # damage estimate from before the step and re-acquire position and speed
+                for i in range(n_state):
+                    x[i] = x_keep[i]
+                    for j in range(n_state):
+                        p[i, j] = p_keep[i, j]
+                _reacquire(x, p, z_deg[k], r_var, tun[T_OMEGA0_VAR])
+                repairs += 1
+                reacq += 1
             moving_out[k] = moving_s
             # variance control of w_b's relative spread (Daigle & Goebel 2013): the std of log w_b
             spread = math.sqrt(max(p[3, 3], 0.0))

@@ -317,7 +317,8 @@ def lumped_transition(state, theta_d, dt, n_sub, model, out):
         theta, omega, int_w2, _ = advance_e(theta, omega, b_motor, r, theta_d, h, model, one_e)
         if abs(omega) > threshold:
             moving_s += h
-        g = w * int_w2
+        # a sigma point far out in log w_b must not overflow b: at most +10% per substep
+        g = min(w * int_w2, 0.1)
         # exp(g) - 1 by its series when tiny (the usual case: g ~ 1e-5 per sample)
         b = b * (1.0 + g * (1.0 + 0.5 * g * (1.0 + g / 3.0))) if abs(g) < 1e-4 else b * math.exp(g)
     out[0] = theta

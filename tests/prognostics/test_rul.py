@@ -100,3 +100,28 @@ def test_trend_recovers_a_linear_wear_law():
     narrow = WearTrend().add(np.linspace(1.0, 1.01, 200), w[:200], 0.0)
     assert narrow.slope(P, 0.1) == 0.0  # too little of the life seen
     assert WearTrend.from_dict(trend.to_dict()) == trend
+
+
+def test_trend_line_recovers_a_known_wear_law_from_noise_free_history():
+    """w_b(b) = 1e-3 + 2e-3 (b - 1): the line's rate at any friction is the law's."""
+    b = np.linspace(1.0, 1.6, 300)
+    trend = WearTrend().add(b, 1e-3 + 2e-3 * (b - 1.0), 0.0)
+    slope = trend.slope(P, 0.1)
+    for at in (1.0, 1.3, 1.9):
+        assert trend.rate_at(at, slope) == pytest.approx(1e-3 + 2e-3 * (at - 1.0), rel=1e-9)
+    assert trend.residual_wear_var(slope) == pytest.approx(0.0, abs=1e-18)
+    assert WearTrend().add(b[:29], b[:29], 0.0).rate_at(1.0, 0.0) is None  # too few points
+
+
+def test_slope_variance_is_the_least_squares_one():
+    rng = np.random.default_rng(3)
+    b = np.linspace(1.0, 1.6, 400)
+    w = 1e-3 + 2e-3 * (b - 1.0) + rng.normal(0, 1e-4, b.size)
+    trend = WearTrend().add(b, w, 0.0)
+    slope = trend.slope(P, 0.1)
+    coef, cov = np.polyfit(b, w, 1, cov="unscaled")
+    resid = w - np.polyval(coef, b)
+    assert slope == pytest.approx(coef[0], rel=1e-9)
+    assert trend.residual_wear_var(slope) == pytest.approx(np.mean(resid**2), rel=1e-9)
+    # with every point independent, the slope's variance is sigma^2 / (n var(b))
+    assert trend.slope_var(np.mean(resid**2), b.size) == pytest.approx(np.mean(resid**2) * cov[0, 0], rel=1e-9)

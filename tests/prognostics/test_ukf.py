@@ -56,8 +56,8 @@ def test_step_by_step_agreement_with_filterpy():
 
     ref = UnscentedKalmanFilter(dim_x=4, dim_z=1, dt=DT, hx=lambda x: np.array([x[0] * DEG_PER_RAD]), fx=fx,
                                 points=pts)
-    x = np.array([math.radians(tel.position_deg[0]), 0.0, 1.0, 2e-3])
-    p = np.diag([1e-5, 2.5e-3, 1e-2, 4e-6])
+    x = np.array([math.radians(tel.position_deg[0]), 0.0, 1.0, math.log(2e-3)])  # [theta, omega, b, log w_b]
+    p = np.diag([1e-5, 2.5e-3, 1e-2, 0.25])
     ref.x, ref.P = x.copy(), p.copy()
     r_var = P.position_noise**2
     ref.R = np.array([[r_var]])
@@ -69,8 +69,9 @@ def test_step_by_step_agreement_with_filterpy():
         holder["thd"] = theta_d[k - 1]
         ref.predict()
         ref.update(np.array([tel.position_deg[k]]))
-        assert ukf_step(x, p, q, theta_d[k - 1], tel.position_deg[k], r_var, DT, N_SUB, MODEL, lam, wm, wc,
-                        sig, sig_f, work, np.empty(4))
+        ok, _ = ukf_step(x, p, q, theta_d[k - 1], tel.position_deg[k], r_var, DT, N_SUB, MODEL, lam, wm, wc,
+                         sig, sig_f, work, np.empty(4))
+        assert ok
         scale_x = np.abs(ref.x) + 1e-12
         worst_x = max(worst_x, float(np.max(np.abs(x - ref.x) / scale_x)))
         worst_p = max(worst_p, float(np.max(np.abs(p - ref.P)) / np.max(np.abs(ref.P))))
@@ -176,3 +177,32 @@ def test_variance_control_holds_relative_spread_near_15_percent():
     late = spread[res.usage_time_s > 600.0]
     assert 0.10 < np.median(late) < 0.20
     assert abs(np.median(res.wear_rate[res.usage_time_s > 600.0]) / 1e-3 - 1) < 0.25
+
+
+def test_a_state_saved_with_w_b_itself_loads_with_the_same_rate_and_relative_spread():
+    from prognostics.ukf import FilterState
+    cov = np.diag([1e-6, 1e-4, 1e-4, (0.3 * 2e-3) ** 2])
+    cov[2, 3] = cov[3, 2] = 0.5 * 1e-2 * 0.3 * 2e-3
+    old = {"mean": [0.1, 0.0, 1.2, 2e-3], "cov": cov.tolist(), "log_wear_noise": -5.0, "converged": True}
+    fs = FilterState.from_dict(old)
+    assert fs.wear_rate == pytest.approx(2e-3, rel=1e-12)
+    assert fs.wear_rate_std == pytest.approx(0.3 * 2e-3, rel=1e-12)
+    assert fs.cov[2, 3] == pytest.approx(0.5 * 1e-2 * 0.3, rel=1e-12)  # correlation kept
+    assert FilterState.from_dict(fs.to_dict()).to_dict() == fs.to_dict()
+
+
+def test_moving_time_per_substep_sees_strokes_a_slow_logger_misses():
+    """One motion logged every 0.05 s and, every tenth sample of it, every 0.5 s: f_m from the
+    slow log stays near the truth, and its filter stays finite with commands logged late."""
+    sim = simulate(Scenario("m", 1e-4, 0.0, 0.6, duration_s=1800.0, sample_period_s=0.05,
+                            max_substep_s=0.01), P, rng=np.random.default_rng(4))
+    tel = sim.telemetry
+    truth = float(np.mean(sim.truth.moving))
+    got = {}
+    for step in (1, 10):
+        t, u, y = tel.t_s[::step], tel.command_ma[::step], tel.position_deg[::step]
+        res = ingest(P, TUNING, initial_estimate(P, TUNING), t, u, y)
+        got[step] = res.estimate.usage.moving_s / res.estimate.usage.usage_s
+    assert got[1] == pytest.approx(truth, abs=0.02)
+    # the slow log sees each command up to 0.45 s late, and its filter follows the strokes anyway
+    assert got[10] == pytest.approx(truth, abs=0.06)
