@@ -22,7 +22,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     from app.main import create_app
-    from app.schema import upgrade
+    from app.db.migrate import upgrade
 
     settings = _settings(args)
     try:
@@ -45,7 +45,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
 
 def cmd_worker(args: argparse.Namespace) -> int:
-    from app.db import Database
+    from app.db.engine import Database
     from app.worker import run_forever
 
     settings = get_settings()
@@ -62,7 +62,7 @@ def cmd_worker(args: argparse.Namespace) -> int:
 
 
 def cmd_migrate(args: argparse.Namespace) -> int:
-    from app.schema import downgrade, upgrade
+    from app.db.migrate import downgrade, upgrade
 
     settings = get_settings()
     if args.downgrade:

@@ -133,7 +133,7 @@ def run_demo(*, valves: int = 12, speed: float = 200.0, port: int = 8000,
     from prognostics.simulate import simulate
 
     from app.main import create_app
-    from app.schema import upgrade
+    from app.db.migrate import upgrade
     from app.settings import Settings
 
     if valves < 1 or speed <= 0 or batch_s <= 0:

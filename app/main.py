@@ -12,7 +12,8 @@ from app.api import errors
 from app.api.blocking import make_executor
 from app.api.routes import dashboard_data, health, maintenance, models, telemetry, valves, ws
 from app.dashboard import install as install_dashboard
-from app.db import Database, WalCheckpointer
+from app.db.checkpointer import WalCheckpointer
+from app.db.engine import Database
 from app.events import EventHub
 from app.settings import Settings, get_settings
 
@@ -28,7 +29,7 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         if apply_migrations:
-            from app.schema import upgrade
+            from app.db.migrate import upgrade
 
             upgrade(settings.database_url)
         background_checkpoints = settings.sqlite_checkpoint_s > 0

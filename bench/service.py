@@ -176,7 +176,7 @@ def fresh_database(database_url: str | None, tmp: str):
 
     from sqlalchemy import text
 
-    from app.db import make_engine
+    from app.db.engine import make_engine
 
     schema = f"bench_{os.getpid()}_{int(time.time())}"
     engine = make_engine(database_url)

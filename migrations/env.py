@@ -6,7 +6,7 @@ from alembic import context
 from sqlalchemy import pool
 
 import app.models  # noqa: F401  (registers the tables on Base.metadata)
-from app.db import Base, make_engine, normalize_url
+from app.db.engine import Base, make_engine, normalize_url
 from app.settings import get_settings
 
 config = context.config

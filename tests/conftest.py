@@ -31,14 +31,14 @@ class MigratedDatabase:
     """A database at the head revision; ``reset()`` empties every table."""
 
     def __init__(self, url: str) -> None:
-        from app.db import make_engine
+        from app.db.engine import make_engine
 
         self.url = url
         self.engine = make_engine(url)
 
     def reset(self) -> None:
         import app.models  # noqa: F401
-        from app.db import Base
+        from app.db.engine import Base
 
         tables = list(reversed(Base.metadata.sorted_tables))
         with self.engine.begin() as conn:
@@ -52,7 +52,7 @@ class MigratedDatabase:
 
 @pytest.fixture(scope="session")
 def sqlite_database(tmp_path_factory) -> Iterator[MigratedDatabase]:
-    from app.schema import upgrade
+    from app.db.migrate import upgrade
 
     url = f"sqlite:///{tmp_path_factory.mktemp('db') / 'valve_health.db'}"
     upgrade(url)
@@ -63,8 +63,8 @@ def sqlite_database(tmp_path_factory) -> Iterator[MigratedDatabase]:
 
 @pytest.fixture(scope="session")
 def postgresql_database() -> Iterator[MigratedDatabase]:
-    from app.db import make_engine, normalize_url
-    from app.schema import upgrade
+    from app.db.engine import make_engine, normalize_url
+    from app.db.migrate import upgrade
 
     assert POSTGRES_URL
     schema = f"vh_test_{uuid.uuid4().hex[:12]}"

@@ -10,7 +10,7 @@ from typing import Annotated
 from fastapi import Depends, HTTPException, Request, status
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
-from app.db import Database
+from app.db.engine import Database
 from app.settings import Settings
 
 _bearer = HTTPBearer(auto_error=False, description="API key: Authorization: Bearer KEY")

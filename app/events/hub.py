@@ -10,7 +10,7 @@ import asyncio
 import logging
 from dataclasses import dataclass, field
 
-from app.db import Database
+from app.db.engine import Database
 from app.events.protocol import PrognosisEvent
 
 log = logging.getLogger("valve_health.events")

@@ -8,7 +8,7 @@ import asyncio
 import logging
 from typing import Protocol
 
-from app.db import Database
+from app.db.engine import Database
 from app.events.protocol import PrognosisEvent
 from app.repositories import events as events_repo
 

@@ -7,7 +7,7 @@ from datetime import datetime
 from sqlalchemy import CheckConstraint, ForeignKey, Index, Integer, String, Text
 from sqlalchemy.orm import Mapped, mapped_column
 
-from app.db import Base
+from app.db.engine import Base
 from app.models.types import BigId, UtcDateTime, utcnow
 
 JOB_STATUSES = ("queued", "running", "done", "failed", "superseded")

@@ -8,7 +8,7 @@ from typing import Any
 from sqlalchemy import CheckConstraint, Float, ForeignKey, Integer, String, Text, UniqueConstraint
 from sqlalchemy.orm import Mapped, mapped_column
 
-from app.db import Base
+from app.db.engine import Base
 from app.models.types import BigId, JsonType, UtcDateTime, utcnow
 
 SURROGATE_STATUSES = ("pending", "fitting", "ready", "failed")

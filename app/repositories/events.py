@@ -8,7 +8,7 @@ from typing import Any
 from sqlalchemy import func, select, text
 from sqlalchemy.orm import Session
 
-from app.db import driver_statement
+from app.db.driver_statement import driver_statement
 from app.models import PrognosisSnapshot, Valve
 
 # One channel per schema, so databases that hold several deployments (or test runs) in separate

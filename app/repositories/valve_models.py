@@ -8,7 +8,7 @@ from typing import Any
 from sqlalchemy import bindparam, select, update
 from sqlalchemy.orm import Session
 
-from app.db import driver_statement
+from app.db.driver_statement import driver_statement
 from app.models import Surrogate, ValveModel
 from app.models.types import utcnow
 

@@ -8,7 +8,7 @@ from typing import Any
 from sqlalchemy import ColumnElement, Row, bindparam, func, select, update
 from sqlalchemy.orm import Session
 
-from app.db import driver_statement
+from app.db.driver_statement import driver_statement
 from app.models import Valve
 from app.models.types import utcnow
 from app.rul_quantiles import interpolate

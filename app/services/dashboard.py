@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 from prognostics.valve import DEG_PER_RAD, command_to_setpoint_rad
 
-from app.db import Database
+from app.db.engine import Database
 from app.errors import NotFound
 from app.repositories import samples as samples_repo
 from app.repositories import valves as valves_repo

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from prognostics import PrognosticsError, ValveEstimate, ingest, ingest_and_predict_many, initial_estimate
 
-from app.db import Database
+from app.db.engine import Database
 from app.errors import InvalidInput, NotFound, StaleBatch
 from app.events import publish_prognoses
 from app.models.types import utcnow

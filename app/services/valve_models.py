@@ -9,7 +9,7 @@ from prognostics import FilterTuning, ValveModelError, ValveParams
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from app.db import Database
+from app.db.engine import Database
 from app.errors import Conflict, InvalidInput, NotFound
 from app.models import ValveModel
 from app.models.types import utcnow

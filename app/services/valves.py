@@ -6,7 +6,7 @@ from typing import Any
 
 from sqlalchemy.exc import IntegrityError
 
-from app.db import Database
+from app.db.engine import Database
 from app.errors import Conflict, InvalidInput, NotFound
 from app.models.types import utcnow
 from app.repositories import telemetry as telemetry_repo

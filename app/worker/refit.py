@@ -15,7 +15,7 @@ from collections.abc import Callable
 
 from prognostics import PrognosticsError, SurrogateFit, ValveParams, fit_surrogate
 
-from app.db import Database
+from app.db.engine import Database
 from app.repositories import jobs as jobs_repo
 from app.repositories import valve_models as models_repo
 

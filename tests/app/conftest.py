@@ -49,7 +49,7 @@ def samples() -> Samples:
 
 @pytest.fixture
 def db(database_url):
-    from app.db import Database
+    from app.db.engine import Database
 
     database = Database.from_url(database_url)
     yield database

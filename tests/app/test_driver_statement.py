@@ -8,7 +8,9 @@ from datetime import UTC, datetime
 import pytest
 from sqlalchemy import bindparam, insert, select, update
 
-from app.db import Database, driver_statement
+from app.db.driver_statement import driver_statement
+
+from app.db.engine import Database
 from app.models import Valve, ValveModel
 
 DOC = {"mean": [0.1, -2.5e-7, 1e300], "nested": {"q": [None, True, "s"]}, "n": 3}

@@ -11,8 +11,8 @@ from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
 
 import app.models  # noqa: F401
-from app.db import Base, make_engine, normalize_url
-from app.schema import downgrade, upgrade
+from app.db.engine import Base, make_engine, normalize_url
+from app.db.migrate import downgrade, upgrade
 from tests.conftest import POSTGRES_URL, _with_search_path
 
 TABLES = {"valve_models", "surrogates", "refit_jobs", "valves", "telemetry_batches", "prognosis_snapshots"}

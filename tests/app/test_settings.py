@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from app.cli import main
-from app.db import normalize_url
+from app.db.engine import normalize_url
 from app.settings import Settings, UnsafeSettingsError, is_loopback, parse_api_keys
 
 

@@ -11,7 +11,9 @@ import pytest
 import sqlalchemy as sa
 from fastapi.testclient import TestClient
 
-from app.db import WalCheckpointer, make_engine
+from app.db.checkpointer import WalCheckpointer
+
+from app.db.engine import make_engine
 
 PAGE_BLOB = b"\x5a" * 4000  # about one 4 KiB page per row
 

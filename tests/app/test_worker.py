@@ -50,7 +50,7 @@ def test_concurrent_claimers_never_share_a_job(db):
 
 
 def test_postgres_skip_locked_lets_a_second_worker_pass(postgres_url):
-    from app.db import Database
+    from app.db.engine import Database
 
     db = Database.from_url(postgres_url)
     try:

@@ -249,7 +249,7 @@ def test_large_prognosis_travels_by_reference(postgres_url, monkeypatch, samples
     """Past the NOTIFY payload limit only (valve_id, last_t) is sent; the listener loads the snapshot."""
     import httpx
 
-    from app.db import Database
+    from app.db.engine import Database
     from app.events import protocol
     from app.main import create_app
     from app.settings import Settings

@@ -136,9 +136,9 @@ def telemetry(simulated) -> Telemetry:
 @pytest.fixture
 def server(tmp_path) -> Iterator[LiveServer]:
     """A served app with keys, model m1 fitted, and valves a1, a2 (north) and b1 (south) registered."""
-    from app.db import Database
+    from app.db.engine import Database
     from app.main import create_app
-    from app.schema import upgrade
+    from app.db.migrate import upgrade
     from app.settings import Settings
     from app.worker import run_once
     from prognostics import ValveParams

@@ -9,7 +9,7 @@ from fastapi import APIRouter, Path, Request
 
 from app.api.blocking import JSONBytes, run_blocking
 from app.api.deps import authorize_request, read_body
-from app.db import Database
+from app.db.engine import Database
 from app.schemas.telemetry import (
     ID_PATTERN, FleetTelemetryIn, FleetTelemetryOut, TelemetryIn, TelemetryLimits, TelemetryOut,
     parse_fleet_batches, parse_valve_batch,

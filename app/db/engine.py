@@ -1,0 +1,125 @@
+"""Engine and session factories (SQLite embedded, PostgreSQL via psycopg 3) and the MetaData
+naming convention shared by the ORM models and the Alembic migrations."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+import orjson
+from sqlalchemy import Engine, MetaData, create_engine, event
+from sqlalchemy.engine import make_url
+from sqlalchemy.orm import DeclarativeBase, Session, sessionmaker
+
+NAMING_CONVENTION = {
+    "ix": "ix_%(table_name)s_%(column_0_N_name)s",
+    "uq": "uq_%(table_name)s_%(column_0_N_name)s",
+    "ck": "ck_%(table_name)s_%(constraint_name)s",
+    "fk": "fk_%(table_name)s_%(column_0_name)s_%(referred_table_name)s",
+    "pk": "pk_%(table_name)s",
+}
+
+
+class Base(DeclarativeBase):
+    metadata = MetaData(naming_convention=NAMING_CONVENTION)
+
+
+def normalize_url(url: str) -> str:
+    """``postgresql://`` and ``postgres://`` -> the psycopg 3 driver; anything else unchanged."""
+    if url.startswith("postgres://"):
+        url = "postgresql://" + url[len("postgres://"):]
+    parsed = make_url(url)
+    if parsed.drivername == "postgresql":
+        parsed = parsed.set(drivername="postgresql+psycopg")
+    return parsed.render_as_string(hide_password=False)
+
+
+def is_sqlite(engine: Engine) -> bool:
+    return engine.dialect.name == "sqlite"
+
+
+def _json_dumps(value) -> str:
+    # orjson: several times faster than the standard library on prognosis documents
+    return orjson.dumps(value, option=orjson.OPT_SERIALIZE_NUMPY).decode()
+
+
+def make_engine(url: str, *, sqlite_busy_timeout_ms: int = 30_000, sqlite_autocheckpoint: bool = True,
+                echo: bool = False, poolclass=None) -> Engine:
+    """An engine for ``url``. On SQLite, ``sqlite_autocheckpoint=False`` stops commits from
+    checkpointing the write-ahead log themselves; a :class:`~app.db.checkpointer.WalCheckpointer` must then do it."""
+    url = normalize_url(url)
+    extra = {"json_serializer": _json_dumps, "json_deserializer": orjson.loads}
+    if poolclass is not None:
+        extra["poolclass"] = poolclass
+    if make_url(url).get_backend_name() == "sqlite":
+        engine = create_engine(url, echo=echo, connect_args={"check_same_thread": False}, **extra)
+        _configure_sqlite(engine, sqlite_busy_timeout_ms, sqlite_autocheckpoint)
+        return engine
+    if poolclass is None:
+        extra.update(pool_size=10, max_overflow=20)
+    return create_engine(url, echo=echo, pool_pre_ping=True, **extra)
+
+
+def _configure_sqlite(engine: Engine, busy_timeout_ms: int, autocheckpoint: bool) -> None:
+    """WAL + busy timeout; transactions emit BEGIN themselves so writers can BEGIN IMMEDIATE.
+
+    pysqlite's own deferred BEGIN lets two writers read the same state and then fail (or lose
+    an update) when upgrading to a write lock; taking the write lock at BEGIN serializes them,
+    which is what the FOR UPDATE row lock does on PostgreSQL.
+    """
+
+    @event.listens_for(engine, "connect")
+    def _on_connect(dbapi_connection, _record) -> None:
+        dbapi_connection.isolation_level = None  # no implicit BEGIN from the driver
+        cursor = dbapi_connection.cursor()
+        cursor.execute("PRAGMA journal_mode=WAL")
+        cursor.execute(f"PRAGMA busy_timeout={int(busy_timeout_ms)}")
+        cursor.execute("PRAGMA foreign_keys=ON")
+        cursor.execute("PRAGMA synchronous=NORMAL")
+        if not autocheckpoint:
+            cursor.execute("PRAGMA wal_autocheckpoint=0")
+        cursor.close()
+
+    @event.listens_for(engine, "begin")
+    def _on_begin(connection) -> None:
+        immediate = connection.get_execution_options().get("sqlite_begin_immediate", False)
+        connection.exec_driver_sql("BEGIN IMMEDIATE" if immediate else "BEGIN")
+
+
+@dataclass
+class Database:
+    """The engine plus two session factories: ``read()`` and ``write()`` transactions."""
+
+    engine: Engine
+
+    def __post_init__(self) -> None:
+        self._read = sessionmaker(self.engine, expire_on_commit=False)
+        writer = self.engine.execution_options(sqlite_begin_immediate=True)
+        self._write = sessionmaker(writer, expire_on_commit=False)
+
+    @classmethod
+    def from_url(cls, url: str, **kwargs) -> "Database":
+        return cls(make_engine(url, **kwargs))
+
+    @property
+    def dialect(self) -> str:
+        return self.engine.dialect.name
+
+    @contextmanager
+    def read(self) -> Iterator[Session]:
+        """A read-only transaction (rolled back at the end)."""
+        with self._read() as session:
+            try:
+                yield session
+            finally:
+                session.rollback()
+
+    @contextmanager
+    def write(self) -> Iterator[Session]:
+        """One write transaction: committed on success, rolled back on any exception."""
+        with self._write() as session, session.begin():
+            yield session
+
+    def dispose(self) -> None:
+        self.engine.dispose()
