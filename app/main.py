@@ -25,6 +25,7 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
                apply_migrations: bool = False) -> FastAPI:
     """The ASGI app. ``serve`` passes ``start_worker``/``apply_migrations``; tests leave them off."""
     settings = settings or get_settings()
+    settings.check_safe_to_serve()  # Settings refuses these at validation; a model_copy skips it
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:

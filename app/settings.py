@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import ipaddress
+from collections.abc import Mapping
 from functools import lru_cache
+from types import MappingProxyType
 from typing import Literal
 
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 Role = Literal["admin", "ingest", "read"]
@@ -40,6 +42,12 @@ def parse_api_keys(spec: str) -> dict[str, str]:
     return keys
 
 
+@lru_cache(maxsize=8)
+def key_table(spec: str) -> Mapping[str, str]:
+    """The parsed (read-only) key table of an ``api_keys`` spec, parsed once per spec."""
+    return MappingProxyType(parse_api_keys(spec))
+
+
 def is_loopback(host: str) -> bool:
     if host in ("localhost", "localhost.localdomain"):
         return True
@@ -63,6 +71,8 @@ class Settings(BaseSettings):
     # request body limit for the telemetry endpoints, bytes (guards the fleet endpoint)
     max_body_bytes: int = Field(32 * 1024 * 1024, ge=1024)
     max_batch_samples: int = Field(100_000, ge=1)
+    # batches in one fleet request
+    max_request_batches: int = Field(10_000, ge=1)
     # threads that parse, filter and store telemetry requests (the filter loops release the GIL;
     # SQLite serializes writers, PostgreSQL takes concurrent requests for different valves)
     ingest_threads: int = Field(4, ge=1, le=64)
@@ -90,9 +100,14 @@ class Settings(BaseSettings):
         parse_api_keys(value)
         return value
 
+    @model_validator(mode="after")
+    def _refuse_unsafe(self) -> "Settings":
+        self.check_safe_to_serve()
+        return self
+
     @property
-    def api_key_roles(self) -> dict[str, str]:
-        return parse_api_keys(self.api_keys)
+    def api_key_roles(self) -> Mapping[str, str]:
+        return key_table(self.api_keys)
 
     @property
     def auth_enabled(self) -> bool:

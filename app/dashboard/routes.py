@@ -12,7 +12,7 @@ from fastapi import APIRouter, FastAPI, Path
 from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 
-from app.schemas.telemetry import ID_PATTERN
+from app.schemas.identifiers import ID_PATTERN
 
 STATIC_DIR = FilePath(__file__).resolve().parent / "static"
 # a key may arrive as ?token= in the address: never send it on in a Referer header

@@ -6,7 +6,7 @@ from datetime import datetime
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from app.schemas.telemetry import ID_PATTERN
+from app.schemas.identifiers import ID_PATTERN
 
 
 class ValveIn(BaseModel):

@@ -1,7 +1,7 @@
 """Telemetry ingestion: lock the valve rows -> ``prognostics.ingest`` -> ``predict`` -> store the
 packed batch, the new estimate and a prognosis snapshot, all in one transaction.
 
-Batches arrive validated (app/schemas/telemetry.py). Checks that need the database happen here,
+Batches arrive validated (app/services/telemetry_body.py). Checks that need the database happen here,
 before anything is written: the valve exists, the batch is not a repeat (same batch_id: reported
 as a duplicate, counted once), and it starts after the valve's last accepted sample (else
 StaleBatch, 409). Any failure rolls the whole request back, so a fleet request is atomic.
@@ -22,7 +22,7 @@ from app.models.types import utcnow
 from app.repositories import telemetry as telemetry_repo
 from app.repositories import valve_models as models_repo
 from app.repositories import valves as valves_repo
-from app.schemas.telemetry import TelemetryBatch
+from app.services.telemetry_body import ParsedBatch
 from app.services import model_objects
 from app.services.prognosis_summary import summary_columns
 
@@ -45,14 +45,14 @@ def unpack(blob: bytes) -> np.ndarray:
     return np.frombuffer(blob, dtype="<f8")
 
 
-def _ingest_one(batch: TelemetryBatch, item: tuple):
+def _ingest_one(batch: ParsedBatch, item: tuple):
     try:
         return ingest(*item)
     except PrognosticsError as exc:
         raise InvalidInput(f"telemetry rejected by the filter: {exc}", loc=batch.loc) from exc
 
 
-def ingest_batches(db: Database, batches: list[TelemetryBatch], *,
+def ingest_batches(db: Database, batches: list[ParsedBatch], *,
                    valve_loc: tuple[str | int, ...] | None = None) -> list[dict[str, Any]]:
     """Apply ``batches`` (in request order) -> one result per batch:
     ``{"valve_id", "batch_id", "accepted", "duplicate", "prognosis"}``.
@@ -79,7 +79,7 @@ def ingest_batches(db: Database, batches: list[TelemetryBatch], *,
         now = utcnow()
         # 1. decide, in request order, what each batch is: a duplicate or the next batch of its
         #    valve (a stale one rejects the request before any work is done)
-        plan: list[tuple[TelemetryBatch, bool]] = []
+        plan: list[tuple[ParsedBatch, bool]] = []
         last_t = {vid: st.last_t for vid, st in states.items()}
         for b in batches:
             key = (b.valve_id, b.batch_id)
@@ -98,7 +98,7 @@ def ingest_batches(db: Database, batches: list[TelemetryBatch], *,
             plan.append((b, False))
         # 2. filter and predict: round k takes the k-th new batch of every valve, so the
         #    filter loops and RUL draws of different valves run side by side on all cores
-        chains: dict[str, list[TelemetryBatch]] = {}
+        chains: dict[str, list[ParsedBatch]] = {}
         for b, duplicate in plan:
             if not duplicate:
                 chains.setdefault(b.valve_id, []).append(b)

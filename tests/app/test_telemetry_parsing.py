@@ -11,9 +11,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from app.errors import ServiceError
-from app.schemas.telemetry import TelemetryLimits, _batch, _loads, parse_fleet_batches, parse_valve_batch
+from app.services.telemetry_body import TelemetryLimits, _batch, _loads, parse_fleet_batches, parse_valve_batch
+from app.settings import Settings
 
-LIMITS = TelemetryLimits(max_samples=50)
+LIMITS = TelemetryLimits.from_settings(Settings(max_batch_samples=50))
 
 MUTATIONS = {
     "none": lambda b, i: None,
@@ -158,7 +159,7 @@ def test_duplicate_top_level_key_is_not_taken_from_the_first():
 
 
 def test_plain_bodies_take_the_fast_path_and_doubtful_ones_do_not():
-    from app.schemas.telemetry import _fast_batches
+    from app.services.telemetry_body import _fast_batches
 
     for name in ("plain", "batch id", "null batch id", "uint64"):
         assert _fast_batches(RAW[name], LIMITS, valve_id="v1") is not None, name

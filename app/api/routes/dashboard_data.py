@@ -9,9 +9,10 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, Path, Query
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
-from app.api.deps import ALLOWED, DbDep, ReadAccess, SettingsDep, _role_for
+from app.api.auth import may, role_for
+from app.api.deps import DbDep, ReadAccess, SettingsDep
 from app.schemas.dashboard import FleetPrognoses, RecentSamples, SessionInfo
-from app.schemas.telemetry import ID_PATTERN
+from app.schemas.identifiers import ID_PATTERN
 from app.services import dashboard as service
 
 router = APIRouter(tags=["dashboard"])
@@ -26,11 +27,10 @@ def session_info(
 ) -> dict[str, Any]:
     """Open: whether keys are required and what the sent key (if any) may do. Always 200, so a
     sign-in page can check a key without provoking an error response."""
-    keys = settings.api_key_roles
-    if not keys:
+    if not settings.auth_enabled:
         return {"auth_required": False, "role": None, "can_read": True}
-    role = _role_for(credentials.credentials, keys) if credentials is not None else None
-    return {"auth_required": True, "role": role, "can_read": role in ALLOWED["read"]}
+    role = role_for(settings, credentials.credentials if credentials is not None else None)
+    return {"auth_required": True, "role": role, "can_read": may(role, "read")}
 
 
 @router.get("/prognoses", response_model=FleetPrognoses)

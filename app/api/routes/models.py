@@ -7,7 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, Path, Response, status
 
 from app.api.deps import AdminAccess, DbDep, ReadAccess
-from app.schemas.telemetry import ID_PATTERN
+from app.schemas.identifiers import ID_PATTERN
 from app.schemas.valve_model import ValveModelIn, ValveModelOut
 from app.services import valve_models as service
 

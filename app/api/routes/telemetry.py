@@ -10,11 +10,10 @@ from fastapi import APIRouter, Path, Request
 from app.api.blocking import JSONBytes, run_blocking
 from app.api.deps import authorize_request, read_body
 from app.db.engine import Database
-from app.schemas.telemetry import (
-    ID_PATTERN, FleetTelemetryIn, FleetTelemetryOut, TelemetryIn, TelemetryLimits, TelemetryOut,
-    parse_fleet_batches, parse_valve_batch,
-)
+from app.schemas.identifiers import ID_PATTERN
+from app.schemas.telemetry import FleetTelemetryIn, FleetTelemetryOut, TelemetryIn, TelemetryOut
 from app.services.ingestion import ingest_batches
+from app.services.telemetry_body import TelemetryLimits, parse_fleet_batches, parse_valve_batch
 from app.settings import Settings
 
 router = APIRouter(tags=["telemetry"])

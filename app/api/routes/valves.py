@@ -8,7 +8,7 @@ from fastapi import APIRouter, Path, Query, Response, status
 
 from app.api.deps import AdminAccess, DbDep, ReadAccess
 from app.schemas.prognosis import History, Prognosis
-from app.schemas.telemetry import ID_PATTERN
+from app.schemas.identifiers import ID_PATTERN
 from app.schemas.valve import ValveIn, ValveOut, ValvePage
 from app.services import valves as service
 

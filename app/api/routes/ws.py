@@ -8,31 +8,16 @@ import contextlib
 from typing import Annotated
 
 import orjson
-from fastapi import APIRouter, Query, WebSocket, status
+from fastapi import APIRouter, HTTPException, Query, WebSocket, status
 from fastapi.responses import JSONResponse
 
-from app.api.deps import ALLOWED, _role_for
+from app.api.auth import authorize
 from app.events.hub import EventHub, Subscription
-from app.schemas.telemetry import ID_PATTERN
-from app.settings import Settings
+from app.schemas.identifiers import ID_PATTERN
 
 router = APIRouter(tags=["live"])
 
 CLOSE_TIMEOUT_S = 1.0  # closing a stuck client's socket gives up after this
-
-
-def _refusal(settings: Settings, token: str | None) -> tuple[int, str] | None:
-    keys = settings.api_key_roles
-    if not keys:  # open API, which Settings only allows on a loopback address
-        return None
-    if not token:
-        return status.HTTP_401_UNAUTHORIZED, "missing API key: connect with ?token=KEY"
-    role = _role_for(token, keys)
-    if role is None:
-        return status.HTTP_401_UNAUTHORIZED, "unknown API key"
-    if role not in ALLOWED["read"]:
-        return status.HTTP_403_FORBIDDEN, f"role {role!r} may not do this; it needs one of read, admin"
-    return None
 
 
 async def _deny(websocket: WebSocket, code: int, message: str) -> None:
@@ -65,9 +50,10 @@ async def prognosis_stream(
     """Pushes ``{"type": "prognosis", "valve_id", "site", "prognosis"}`` after every accepted
     batch (after a first ``{"type": "hello"}``). A client that falls ``QUEUE_SIZE`` messages
     behind is closed with code 1013 (try again later), all clients at shutdown with 1012."""
-    refusal = _refusal(websocket.app.state.settings, token)
-    if refusal is not None:
-        await _deny(websocket, *refusal)
+    try:
+        authorize(websocket.app.state.settings, token, "read", hint="connect with ?token=KEY")
+    except HTTPException as refusal:
+        await _deny(websocket, refusal.status_code, refusal.detail)
         return
     hub: EventHub = websocket.app.state.events
     sub = hub.subscribe(valve_id=valve_id, site=site)  # before accept: nothing after it is missed
