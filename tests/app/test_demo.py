@@ -7,7 +7,7 @@ import socket
 
 import sqlalchemy as sa
 
-from app.demo import fleet, run_demo
+from app.cli.demo import fleet, run_demo
 
 
 def _free_port() -> int:

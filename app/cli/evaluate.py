@@ -1,4 +1,5 @@
-"""``valve-health evaluate``: the paper's four scenarios against the simulator's ground truth."""
+"""``valve-health evaluate``: the paper's four scenarios against the simulator's ground truth
+(``--plots`` draws them with ``app.cli.plots``, which needs the ``[eval]`` extra: matplotlib)."""
 
 from __future__ import annotations
 
@@ -27,6 +28,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     names = args.scenario or list(paper_scenarios())
     console = Console(stderr=True)
+    if args.plots:  # checked before the long run, not after it
+        try:
+            from app.cli.plots import plot_scenario
+        except ImportError as exc:  # matplotlib is the optional [eval] extra
+            console.print(f"valve-health evaluate: --plots needs matplotlib ({exc}); "
+                          "install it with pip install 'valve-health[eval]'")
+            return 2
     with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
                   TimeRemainingColumn(), console=console, transient=args.json) as progress:
         tasks = {name: progress.add_task(f"scenario {name}", total=1.0) for name in names}
@@ -34,8 +42,6 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
                       progress=lambda name, f: progress.update(tasks[name], completed=f))
     summary = _jsonable(ev.summary())
     if args.plots:
-        from app.evaluation_plots import plot_scenario
-
         out = Path(args.plots)
         for name, result in ev.results.items():
             path = plot_scenario(result, out / f"{name}.png")

@@ -3,6 +3,7 @@ fleet (``prognostics.simulate``) streamed through the real HTTP API at accelerat
 
 from __future__ import annotations
 
+import argparse
 import sys
 import threading
 import time
@@ -132,8 +133,8 @@ def run_demo(*, valves: int = 12, speed: float = 200.0, port: int = 8000,
     from prognostics import ValveParams
     from prognostics.simulate import simulate
 
-    from app.main import create_app
     from app.db.migrate import upgrade
+    from app.main import create_app
     from app.settings import Settings
 
     if valves < 1 or speed <= 0 or batch_s <= 0:
@@ -191,3 +192,22 @@ def run_demo(*, valves: int = 12, speed: float = 200.0, port: int = 8000,
         server.should_exit = True
         thread.join(30)
     return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    return run_demo(valves=args.valves, speed=args.speed, port=args.port, database=args.database,
+                    batch_s=args.batch_s, exit_when_done=args.exit_when_done,
+                    max_usage_s=args.max_usage_s, seed=args.seed)
+
+
+def register(subparsers) -> None:
+    demo = subparsers.add_parser("demo", help="serve on SQLite and stream a simulated fleet through the API")
+    demo.add_argument("--valves", type=int, default=12, help="fleet size (>= 1, default 12)")
+    demo.add_argument("--speed", type=float, default=200.0, help="simulated seconds per wall second")
+    demo.add_argument("--batch-s", type=float, default=1.0, help="wall seconds between fleet posts")
+    demo.add_argument("--port", type=int, default=8000)
+    demo.add_argument("--database", default="valve_health_demo.db", help="SQLite file (recreated)")
+    demo.add_argument("--max-usage-s", type=float, default=None, help="stop each stream after this much time")
+    demo.add_argument("--seed", type=int, default=2015)
+    demo.add_argument("--exit-when-done", action="store_true", help="stop serving when the fleet is done")
+    demo.set_defaults(func=cmd_demo)

@@ -1,0 +1,32 @@
+"""``valve-health worker``: the surrogate refit worker as its own process."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import threading
+
+from app.settings import get_settings
+
+
+def cmd_worker(args: argparse.Namespace) -> int:
+    from app.db.engine import Database
+    from app.worker import run_forever
+
+    settings = get_settings()
+    db = Database.from_url(settings.database_url, sqlite_busy_timeout_ms=settings.sqlite_busy_timeout_ms)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    try:
+        run_forever(db, stop=stop, poll_s=args.poll_s or settings.worker_poll_s,
+                    lease_s=settings.job_lease_s)
+    finally:
+        db.dispose()
+    return 0
+
+
+def register(subparsers) -> None:
+    worker = subparsers.add_parser("worker", help="run the surrogate refit worker as its own process")
+    worker.add_argument("--poll-s", type=float, default=None, help="queue poll interval, s")
+    worker.set_defaults(func=cmd_worker)
