@@ -9,7 +9,7 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 
 from app.api import errors
-from app.api.blocking import make_executor
+from app.api.blocking import make_executor, make_prognostics_executor
 from app.api.routes import dashboard_data, health, maintenance, models, telemetry, valves, ws
 from app.dashboard import install as install_dashboard
 from app.db.checkpointer import WalCheckpointer
@@ -43,6 +43,7 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
             checkpointer.start()
         app.state.db = db
         app.state.ingest_executor = make_executor(settings.ingest_threads)
+        app.state.prognostics_executor = make_prognostics_executor()
         app.state.events = EventHub(db)  # live prognoses for the WebSocket, from any process
         await app.state.events.start()
         worker = None
@@ -58,6 +59,7 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
                 worker.stop()
             await app.state.events.stop()
             app.state.ingest_executor.shutdown(wait=True)
+            app.state.prognostics_executor.shutdown(wait=True)
             if checkpointer is not None:
                 checkpointer.stop()
             db.dispose()

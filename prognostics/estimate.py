@@ -7,7 +7,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Executor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -75,12 +75,13 @@ class IngestResult:
 def _as_samples(name: str, values, n: int | None) -> np.ndarray:
     a = np.ascontiguousarray(values, dtype=np.float64)
     if a.ndim != 1:
-        raise TelemetryError(f"{name} must be one-dimensional, had shape {a.shape}")
+        raise TelemetryError(f"{name} must be one-dimensional, had shape {a.shape}", field=name, value=a.shape)
     if n is not None and a.size != n:
-        raise TelemetryError(f"{name} has {a.size} samples, t_s has {n}")
+        raise TelemetryError(f"{name} has {a.size} samples, t_s has {n}", field=name, value=a.size)
     bad = np.flatnonzero(~np.isfinite(a))
     if bad.size:
-        raise TelemetryError(f"{name}[{bad[0]}] must be finite, was {float(a[bad[0]])!r}")
+        raise TelemetryError(f"{name}[{bad[0]}] must be finite, was {float(a[bad[0]])!r}", field=name,
+                             value=float(a[bad[0]]))
     return a
 
 
@@ -107,15 +108,17 @@ def _prepare(params: ValveParams, tuning: FilterTuning, estimate: ValveEstimate,
              position_deg) -> _Work:
     t = _as_samples("t_s", t_s, None)
     if t.size == 0:
-        raise TelemetryError("a batch needs at least one sample, had 0")
+        raise TelemetryError("a batch needs at least one sample, had 0", field="t_s", value=0)
     u = _as_samples("command_ma", command_ma, t.size)
     y = _as_samples("position_deg", position_deg, t.size)
     steps = np.diff(t)
     if steps.size and not np.all(steps > 0):
         i = int(np.flatnonzero(~(steps > 0))[0]) + 1
-        raise TelemetryError(f"t_s must be strictly increasing, t_s[{i}]={float(t[i])!r} follows {float(t[i - 1])!r}")
+        raise TelemetryError(f"t_s must be strictly increasing, t_s[{i}]={float(t[i])!r} follows {float(t[i - 1])!r}",
+                             field="t_s", value=float(t[i]))
     if estimate.last_t is not None and not t[0] > estimate.last_t:
-        raise TelemetryError(f"t_s[0]={float(t[0])!r} is not after the last accepted sample {estimate.last_t!r}")
+        raise TelemetryError(f"t_s[0]={float(t[0])!r} is not after the last accepted sample {estimate.last_t!r}",
+                             field="t_s", value=float(t[0]))
     theta_d = np.clip(command_to_setpoint_rad(u), 0.0, FULL_STROKE_RAD)
     u_prev = theta_d[0] if estimate.last_command_ma is None else float(
         np.clip(command_to_setpoint_rad(estimate.last_command_ma), 0.0, FULL_STROKE_RAD))
@@ -181,41 +184,44 @@ def ingest(params: ValveParams, tuning: FilterTuning, estimate: ValveEstimate, t
     return _finish(_filter(_prepare(params, tuning, estimate, t_s, command_ma, position_deg)))
 
 
-_THREADS = max(1, os.cpu_count() or 1)
-_POOL = ThreadPoolExecutor(max_workers=_THREADS, thread_name_prefix="prognostics")
+# shares the works are split into for an executor (one per core)
+_PARTS = max(1, os.cpu_count() or 1)
 # below this many samples in all, handing the loops to threads costs more than it saves
 _PARALLEL_MIN_SAMPLES = 20_000
 
 
-def _each(fn, works: list[_Work]) -> list:
-    """``[fn(w) for w in works]``, spread over the pool when the batches are large enough in
-    all: one contiguous share of the works per thread (one hand-off per thread, not per
+def _each(fn, works: list[_Work], executor: Executor | None) -> list:
+    """``[fn(w) for w in works]``, spread over ``executor`` (if any) when the batches are large
+    enough in all: one contiguous share of the works per core (one hand-off per share, not per
     batch; GIL hand-offs cost more than a small batch's Python work)."""
-    if len(works) < 2 or sum(wk.t.size for wk in works) < _PARALLEL_MIN_SAMPLES:
+    if executor is None or len(works) < 2 or sum(wk.t.size for wk in works) < _PARALLEL_MIN_SAMPLES:
         return [fn(wk) for wk in works]
-    bounds = np.linspace(0, len(works), _THREADS + 1).astype(int)
-    parts = _POOL.map(lambda k: [fn(works[i]) for i in range(bounds[k], bounds[k + 1])], range(_THREADS))
+    bounds = np.linspace(0, len(works), _PARTS + 1).astype(int)
+    parts = executor.map(lambda k: [fn(works[i]) for i in range(bounds[k], bounds[k + 1])], range(_PARTS))
     return [r for part in parts for r in part]
 
 
 def ingest_many(batches: Sequence[tuple[ValveParams, FilterTuning, ValveEstimate, np.ndarray, np.ndarray,
-                                        np.ndarray]]) -> list[IngestResult]:
-    """``ingest`` for batches of *different* valves, the compiled loops spread over all cores.
+                                        np.ndarray]], *, executor: Executor | None = None) -> list[IngestResult]:
+    """``ingest`` for batches of *different* valves, the compiled loops spread over ``executor``'s
+    threads (the caller owns it; serial when None).
 
     Each item is (params, tuning, estimate, t_s, command_ma, position_deg); the results are in
     the same order and equal ``ingest`` of each item. Validation errors are raised before any
     filtering starts.
     """
     works = [_prepare(*item) for item in batches]
-    return _each(lambda wk: _finish(_filter(wk)), works)
+    return _each(lambda wk: _finish(_filter(wk)), works, executor)
 
 
 def ingest_and_predict_many(
         items: Sequence[tuple[ValveParams, FilterTuning, SurrogateFit | None, ValveEstimate, np.ndarray,
-                              np.ndarray, np.ndarray]]) -> list[tuple[IngestResult, Prognosis]]:
+                              np.ndarray, np.ndarray]],
+        *, executor: Executor | None = None) -> list[tuple[IngestResult, Prognosis]]:
     """``ingest`` then ``predict`` for batches of *different* valves (what the service does with
-    every batch), each valve's filter loop and RUL draws on one thread of the pool, so the
-    compiled parts of both run on all cores while the other thread does its Python work.
+    every batch), each valve's filter loop and RUL draws on one thread of ``executor`` (the
+    caller owns it; serial when None), so the compiled parts of both run on all cores while
+    another thread does its Python work.
 
     Each item is (params, tuning, surrogate, estimate, t_s, command_ma, position_deg); results
     are (ingest result, prognosis of its new estimate), in order. Validation errors are raised
@@ -228,7 +234,7 @@ def ingest_and_predict_many(
         result = _finish(_filter(wk))
         return result, predict(wk.params, wk.tuning, surrogates[id(wk)], result.estimate)
 
-    return _each(one, works)
+    return _each(one, works, executor)
 
 
 @dataclass(frozen=True, slots=True)
@@ -256,31 +262,6 @@ class Prognosis:
     in_domain: bool
     unbounded_fraction: float
     trend_slope: float
-
-    def as_dict(self) -> dict:
-        """A JSON-ready dict: plain floats, non-finite numbers as None."""
-        mf = self.moving_fraction
-        return {
-            "samples": self.samples, "usage_time_s": _finite(self.usage_time_s), "last_t": _finite(self.last_t),
-            "friction": {"mean": _finite(self.friction_mean), "std": _finite(self.friction_std)},
-            "wear_rate": {"mean": _finite(self.wear_rate_mean), "std": _finite(self.wear_rate_std)},
-            "moving_fraction": {"mean": _finite(mf.mean), "p05": _finite(mf.p05), "p95": _finite(mf.p95)},
-            "steady_speed": {"mean": _finite(self.steady_speed_mean), "std": _finite(self.steady_speed_std)},
-            "stroke_time_s": _finite(self.stroke_time_s), "max_stroke_time_s": _finite(self.max_stroke_time_s),
-            "rul_s": _finite_summary(self.rul_s), "rul_full_motion_s": _finite_summary(self.rul_full_motion_s),
-            "eol_usage_s": _finite_summary(self.eol_usage_s), "converged": self.converged,
-            "converged_usage_s": _finite(self.converged_usage_s), "status": self.status,
-            "in_domain": self.in_domain, "unbounded_fraction": _finite(self.unbounded_fraction),
-            "wear_trend_slope": _finite(self.trend_slope),
-        }
-
-
-def _finite(v: float | None) -> float | None:
-    return None if v is None or not math.isfinite(v) else float(v)
-
-
-def _finite_summary(s: Summary) -> dict[str, float | None]:
-    return {k: _finite(v) for k, v in s.as_dict().items()}
 
 
 def _set_variance(cov: np.ndarray, i: int, var: float) -> None:

@@ -58,25 +58,27 @@ class ValveParams:
         for f in fields(self):
             value = getattr(self, f.name)
             if not isinstance(value, (int, float)) or isinstance(value, bool):
-                raise ValveModelError(f"{f.name} must be a number, was {value!r}")
+                raise ValveModelError(f"{f.name} must be a number, was {value!r}", field=f.name, value=value)
             if not math.isfinite(value):
-                raise ValveModelError(f"{f.name} must be finite, was {value!r}")
+                raise ValveModelError(f"{f.name} must be finite, was {value!r}", field=f.name, value=value)
         for name in ("inertia", "motor_constant", "resistance", "friction", "supply_voltage",
                      "min_steady_speed", "position_noise", "moving_threshold"):
             if getattr(self, name) <= 0:
-                raise ValveModelError(f"{name} must be positive, was {getattr(self, name)!r}")
+                raise ValveModelError(f"{name} must be positive, was {getattr(self, name)!r}", field=name,
+                                      value=getattr(self, name))
         if not 0 <= self.deadband < FULL_STROKE_RAD / 2:
-            raise ValveModelError(f"deadband must be in [0, pi/4) rad, was {self.deadband!r}")
+            raise ValveModelError(f"deadband must be in [0, pi/4) rad, was {self.deadband!r}", field="deadband",
+                                  value=self.deadband)
         nominal = self.nominal_steady_speed
         if self.min_steady_speed >= nominal:
             raise ValveModelError(
                 f"min_steady_speed must be below the nominal steady speed {nominal:.6g} rad/s, "
-                f"was {self.min_steady_speed!r}"
+                f"was {self.min_steady_speed!r}", field="min_steady_speed", value=self.min_steady_speed
             )
         if self.moving_threshold >= nominal:
             raise ValveModelError(
                 f"moving_threshold must be below the nominal steady speed {nominal:.6g} rad/s, "
-                f"was {self.moving_threshold!r}"
+                f"was {self.moving_threshold!r}", field="moving_threshold", value=self.moving_threshold
             )
 
     # -- derived quantities ------------------------------------------------------------------

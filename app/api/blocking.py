@@ -10,6 +10,7 @@ measurable share of a 600-sample request.
 from __future__ import annotations
 
 import asyncio
+import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, TypeVar
@@ -22,6 +23,12 @@ T = TypeVar("T")
 
 def make_executor(threads: int) -> ThreadPoolExecutor:
     return ThreadPoolExecutor(max_workers=threads, thread_name_prefix="valve-health-ingest")
+
+
+def make_prognostics_executor() -> ThreadPoolExecutor:
+    """Threads for the filter loops and RUL draws of a request's valves, one per core (the
+    compiled loops release the GIL); passed to ``prognostics.ingest_and_predict_many``."""
+    return ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1), thread_name_prefix="prognostics")
 
 
 async def run_blocking(request: Request, fn: Callable[[], T]) -> T:

@@ -1,4 +1,5 @@
-"""Recent raw samples of a valve, decoded from its packed telemetry batches."""
+"""The storage form of sample columns (packed float64) and the recent raw samples of a valve,
+decoded from its telemetry batches."""
 
 from __future__ import annotations
 
@@ -8,7 +9,16 @@ from sqlalchemy.orm import Session
 
 from app.models import TelemetryBatch
 
-STORAGE_DTYPE = "<f8"  # how ingestion packs each sample column (little-endian float64)
+STORAGE_DTYPE = "<f8"  # how each sample column is stored (little-endian float64)
+
+
+def pack(array: np.ndarray) -> bytes:
+    """float64 little-endian bytes, the storage form of a sample column."""
+    return np.ascontiguousarray(array, dtype=STORAGE_DTYPE).tobytes()
+
+
+def unpack(blob: bytes) -> np.ndarray:
+    return np.frombuffer(blob, dtype=STORAGE_DTYPE)
 
 
 def recent(session: Session, valve_id: str, *, since_t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -21,7 +31,6 @@ def recent(session: Session, valve_id: str, *, since_t: float) -> tuple[np.ndarr
     if not rows:
         empty = np.empty(0)
         return empty, empty, empty
-    t, command, position = (np.concatenate([np.frombuffer(r[i], dtype=STORAGE_DTYPE) for r in rows])
-                            for i in range(3))
+    t, command, position = (np.concatenate([unpack(r[i]) for r in rows]) for i in range(3))
     keep = t >= since_t
     return t[keep], command[keep], position[keep]

@@ -1,9 +1,42 @@
-"""The prognosis as the API returns it: the library's ``Prognosis.as_dict()`` plus valve_id and
-model_version. Non-finite numbers (e.g. an unbounded RUL) are sent as null."""
+"""The prognosis as the API returns it: the wire form of the library's ``Prognosis``
+(``prognosis_document``) plus valve_id and model_version. Non-finite numbers (e.g. an
+unbounded RUL) are sent as null."""
 
 from __future__ import annotations
 
+import math
+from typing import Any
+
+from prognostics import Prognosis as LibraryPrognosis
+from prognostics.rul import Summary
 from pydantic import BaseModel, ConfigDict, Field
+
+
+def _finite(v: float | None) -> float | None:
+    return None if v is None or not math.isfinite(v) else float(v)
+
+
+def _finite_summary(s: Summary) -> dict[str, float | None]:
+    return {k: _finite(v) for k, v in s.as_dict().items()}
+
+
+def prognosis_document(p: LibraryPrognosis) -> dict[str, Any]:
+    """The JSON-ready wire form of a library prognosis: plain floats, non-finite numbers as
+    None, ``trend_slope`` as ``wear_trend_slope`` and the mean/std pairs as objects."""
+    mf = p.moving_fraction
+    return {
+        "samples": p.samples, "usage_time_s": _finite(p.usage_time_s), "last_t": _finite(p.last_t),
+        "friction": {"mean": _finite(p.friction_mean), "std": _finite(p.friction_std)},
+        "wear_rate": {"mean": _finite(p.wear_rate_mean), "std": _finite(p.wear_rate_std)},
+        "moving_fraction": {"mean": _finite(mf.mean), "p05": _finite(mf.p05), "p95": _finite(mf.p95)},
+        "steady_speed": {"mean": _finite(p.steady_speed_mean), "std": _finite(p.steady_speed_std)},
+        "stroke_time_s": _finite(p.stroke_time_s), "max_stroke_time_s": _finite(p.max_stroke_time_s),
+        "rul_s": _finite_summary(p.rul_s), "rul_full_motion_s": _finite_summary(p.rul_full_motion_s),
+        "eol_usage_s": _finite_summary(p.eol_usage_s), "converged": p.converged,
+        "converged_usage_s": _finite(p.converged_usage_s), "status": p.status,
+        "in_domain": p.in_domain, "unbounded_fraction": _finite(p.unbounded_fraction),
+        "wear_trend_slope": _finite(p.trend_slope),
+    }
 
 
 class MeanStd(BaseModel):

@@ -20,12 +20,20 @@ _PARAM_FIELDS = tuple(f.name for f in dataclasses.fields(ValveParams))
 _TUNING_FIELDS = tuple(f.name for f in dataclasses.fields(FilterTuning))
 
 
-def _model_error(exc: ValveModelError, *, prefix: tuple[str, ...], fields: tuple[str, ...]) -> InvalidInput:
-    """Translate the library's error, pointing ``loc`` at the field its message names."""
+def _error_field(exc: ValveModelError, fields: tuple[str, ...]) -> str | None:
+    """The field the library's error is about: its ``field`` attribute, or (errors raised
+    without one) the field its message starts with."""
+    if exc.field is not None:
+        return exc.field if exc.field in fields else None
     words = str(exc).split()
     if words and words[0] == "tuning":
         words = words[1:]
-    field = words[0] if words and words[0] in fields else None
+    return words[0] if words and words[0] in fields else None
+
+
+def _model_error(exc: ValveModelError, *, prefix: tuple[str, ...], fields: tuple[str, ...]) -> InvalidInput:
+    """Translate the library's error, pointing ``loc`` at the field it names."""
+    field = _error_field(exc, fields)
     loc = ("body", *prefix, field) if field else ("body", *prefix)
     return InvalidInput(str(exc), loc=loc)
 

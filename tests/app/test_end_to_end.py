@@ -10,6 +10,7 @@ from prognostics.simulate import paper_scenarios, simulate
 
 from app.repositories import valve_models as models_repo
 from tests.app.conftest import API, T0
+from app.schemas.prognosis import prognosis_document
 
 BATCH = 5000
 
@@ -33,7 +34,7 @@ def test_valve_streamed_to_eol_matches_library(registered, db):
         response = registered.post(f"{API}/telemetry", json={"batches": [body]})
         assert response.status_code == 200, response.text
         estimate = ingest(params, tuning, estimate, t[sl], tel.command_ma[sl], tel.position_deg[sl]).estimate
-        expected.append(predict(params, tuning, fit, estimate).as_dict())
+        expected.append(prognosis_document(predict(params, tuning, fit, estimate)))
 
     history = registered.get(f"{API}/valves/v1/history", params={"limit": 10_000}).json()["items"]
     assert len(history) == len(expected)

@@ -11,9 +11,10 @@ from prognostics import FilterTuning, SurrogateFit, ValveParams, ingest, initial
 
 from app.repositories import telemetry as telemetry_repo
 from app.repositories import valve_models as models_repo
-from app.services.ingestion import unpack
+from app.repositories.samples import unpack
 from app.worker import run_once
 from tests.app.conftest import API, model_body
+from app.schemas.prognosis import prognosis_document
 
 
 def _library_prognosis(batches, surrogate):
@@ -21,7 +22,7 @@ def _library_prognosis(batches, surrogate):
     estimate = initial_estimate(params, tuning)
     for b in batches:
         estimate = ingest(params, tuning, estimate, b.t, b.command_ma, b.position_deg).estimate
-    return predict(params, tuning, surrogate, estimate).as_dict()
+    return prognosis_document(predict(params, tuning, surrogate, estimate))
 
 
 def _serving_fit(db, model_id="m1"):

@@ -1,6 +1,7 @@
 """ingest/predict: pure values, batching invariance, gaps, validation, persistence."""
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -92,16 +93,17 @@ def test_gap_is_not_usage_and_keeps_the_damage_estimate(sim):
     assert est.reacquisitions == 1  # only the very first sample of the uninterrupted run
 
 
-@pytest.mark.parametrize(("t", "u", "y", "message"), [
-    ([0.0, 0.1], [4.0], [0.0, 0.0], "command_ma has 1 samples, t_s has 2"),
-    ([0.0, 0.1], [4.0, 4.0], [0.0, float("nan")], "position_deg[1] must be finite"),
-    ([0.0, 0.0], [4.0, 4.0], [0.0, 0.0], "t_s must be strictly increasing, t_s[1]=0.0 follows 0.0"),
-    ([], [], [], "at least one sample"),
+@pytest.mark.parametrize(("t", "u", "y", "message", "field"), [
+    ([0.0, 0.1], [4.0], [0.0, 0.0], "command_ma has 1 samples, t_s has 2", "command_ma"),
+    ([0.0, 0.1], [4.0, 4.0], [0.0, float("nan")], "position_deg[1] must be finite", "position_deg"),
+    ([0.0, 0.0], [4.0, 4.0], [0.0, 0.0], "t_s must be strictly increasing, t_s[1]=0.0 follows 0.0", "t_s"),
+    ([], [], [], "at least one sample", "t_s"),
 ])
-def test_bad_batches_raise_with_the_field_and_index(t, u, y, message):
+def test_bad_batches_raise_with_the_field_and_index(t, u, y, message, field):
     with pytest.raises(TelemetryError) as exc:
         ingest(P, T, initial_estimate(P, T), np.array(t), np.array(u), np.array(y))
     assert message in str(exc.value)
+    assert exc.value.field == field
 
 
 def test_batch_before_the_last_sample_is_refused(sim):
@@ -116,17 +118,17 @@ def test_prognosis_fields_and_status(sim):
     empty = predict(P, T, fit, initial_estimate(P, T))
     assert empty.status == "no_data"
     est = run(initial_estimate(P, T), sim.telemetry, [])
-    d = predict(P, T, fit, est).as_dict()
-    assert d["status"] == "tracking" and d["converged"]
-    for key in ("rul_s", "rul_full_motion_s", "eol_usage_s"):
-        assert d[key]["p05"] <= d[key]["p50"] <= d[key]["p95"]
-    assert d["rul_s"]["p50"] >= d["rul_full_motion_s"]["p50"]  # eq. 20 with f_m < 1
-    assert d["eol_usage_s"]["p50"] == pytest.approx(d["usage_time_s"] + d["rul_s"]["p50"], rel=1e-9)
-    assert 0.5 < d["moving_fraction"]["mean"] < 0.9
-    assert d["steady_speed"]["mean"] == pytest.approx(P.steady_speed(d["friction"]["mean"]), rel=1e-2)
+    d = predict(P, T, fit, est)
+    assert d.status == "tracking" and d.converged
+    for summary in (d.rul_s, d.rul_full_motion_s, d.eol_usage_s):
+        assert summary.p05 <= summary.p50 <= summary.p95
+    assert d.rul_s.p50 >= d.rul_full_motion_s.p50  # eq. 20 with f_m < 1
+    assert d.eol_usage_s.p50 == pytest.approx(d.usage_time_s + d.rul_s.p50, rel=1e-9)
+    assert 0.5 < d.moving_fraction.mean < 0.9
+    assert d.steady_speed_mean == pytest.approx(P.steady_speed(d.friction_mean), rel=1e-2)
     # no surrogate: Algorithm 1 directly gives the same answer
-    direct = predict(P, T, None, est).as_dict()
-    assert direct["rul_s"]["p50"] == pytest.approx(d["rul_s"]["p50"], rel=1e-3)
+    direct = predict(P, T, None, est)
+    assert direct.rul_s.p50 == pytest.approx(d.rul_s.p50, rel=1e-3)
 
 
 def test_ingest_many_equals_ingest_of_each_valve():
@@ -136,7 +138,8 @@ def test_ingest_many_equals_ingest_of_each_valve():
     for k in range(0, 30_000, 10_000):  # 30,000 samples per round: the threaded path
         items = [(P, T, e, s.telemetry.t_s[k:k + 10_000], s.telemetry.command_ma[k:k + 10_000],
                   s.telemetry.position_deg[k:k + 10_000]) for e, s in zip(ests, sims)]
-        many = ingest_many(items)
+        with ThreadPoolExecutor(4) as executor:
+            many = ingest_many(items, executor=executor)
         one = [ingest(*item) for item in items]
         for a, b in zip(many, one):
             assert_same(a.estimate, b.estimate)
@@ -155,7 +158,8 @@ def test_ingest_and_predict_many_equals_ingest_then_predict():
         items = [(P, T, fit if i % 2 else None, e, s.telemetry.t_s[k:k + 6_000],
                   s.telemetry.command_ma[k:k + 6_000], s.telemetry.position_deg[k:k + 6_000])
                  for i, (e, s) in enumerate(zip(ests, sims))]
-        many = ingest_and_predict_many(items)
+        with ThreadPoolExecutor(4) as executor:
+            many = ingest_and_predict_many(items, executor=executor)
         for (result, prognosis), (p, tu, sur, e, t, u, y) in zip(many, items, strict=True):
             alone = ingest(p, tu, e, t, u, y)
             assert_same(result.estimate, alone.estimate)

@@ -69,6 +69,8 @@ def test_invalid_parameters_name_field_and_value(field, value, fragment):
     with pytest.raises(ValveModelError, match=None) as exc:
         ValveParams(**{field: value})
     assert fragment in str(exc.value)
+    assert exc.value.field == field
+    assert repr(exc.value.value) == repr(value)  # repr: nan == nan
 
 
 def test_command_mapping_eq12_round_trips():

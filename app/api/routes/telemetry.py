@@ -61,10 +61,11 @@ async def post_valve_telemetry(valve_id: ValveId, request: Request) -> JSONBytes
     authorize_request(request, "ingest")
     body = await read_body(request, settings.max_body_bytes)
     db: Database = request.app.state.db
+    executor = request.app.state.prognostics_executor
 
     def work() -> dict:
         batch = parse_valve_batch(body, valve_id, TelemetryLimits.from_settings(settings))
-        (result,) = ingest_batches(db, [batch], valve_loc=("path", "valve_id"))
+        (result,) = ingest_batches(db, [batch], valve_loc=("path", "valve_id"), executor=executor)
         return {"accepted": result["accepted"], "duplicate": result["duplicate"],
                 "prognosis": result["prognosis"]}
 
@@ -83,10 +84,11 @@ async def post_fleet_telemetry(request: Request) -> JSONBytes:
     authorize_request(request, "ingest")
     body = await read_body(request, settings.max_body_bytes)
     db: Database = request.app.state.db
+    executor = request.app.state.prognostics_executor
 
     def work() -> dict:
         batches = parse_fleet_batches(body, TelemetryLimits.from_settings(settings))
-        results = ingest_batches(db, batches)
+        results = ingest_batches(db, batches, executor=executor)
         return {"accepted": sum(r["accepted"] for r in results),
                 "duplicates": sum(1 for r in results if r["duplicate"]), "results": results}
 
