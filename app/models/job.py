@@ -10,9 +10,6 @@ from sqlalchemy.orm import Mapped, mapped_column
 from app.db.engine import Base
 from app.models.types import BigId, UtcDateTime, utcnow
 
-JOB_STATUSES = ("queued", "running", "done", "failed", "superseded")
-
-
 class RefitJob(Base):
     __tablename__ = "refit_jobs"
     __table_args__ = (

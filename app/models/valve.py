@@ -36,12 +36,12 @@ class Valve(Base):
     usage_time_s: Mapped[float] = mapped_column(Float, nullable=False, default=0.0)
     last_t: Mapped[float | None] = mapped_column(Float)
 
-    # the latest prognosis (Prognosis.as_dict() + valve_id, model_version) and its summary
+    # the latest prognosis (app.schemas.prognosis.prognosis_document + valve_id, model_version) and its summary
     prognosis: Mapped[dict[str, Any] | None] = mapped_column(JsonType)
     model_version: Mapped[int | None] = mapped_column(Integer)
     rul_mean_s: Mapped[float | None] = mapped_column(Float)
     rul_p05_s: Mapped[float | None] = mapped_column(Float)
-    # p10 is interpolated from p05 and p50 (see services/prognosis_summary.py); default due rule
+    # p10 is exact, from the RUL draws (see services/prognosis_summary.py); default due rule
     rul_p10_s: Mapped[float | None] = mapped_column(Float)
     rul_p50_s: Mapped[float | None] = mapped_column(Float)
     rul_p95_s: Mapped[float | None] = mapped_column(Float)

@@ -11,9 +11,6 @@ from sqlalchemy.orm import Mapped, mapped_column
 from app.db.engine import Base
 from app.models.types import BigId, JsonType, UtcDateTime, utcnow
 
-SURROGATE_STATUSES = ("pending", "fitting", "ready", "failed")
-
-
 class ValveModel(Base):
     __tablename__ = "valve_models"
 

@@ -65,8 +65,3 @@ def finish(session: Session, job_id: int, *, status: str, error: str | None = No
         update(RefitJob).where(RefitJob.id == job_id)
         .values(status=status, error=error, finished_at=utcnow())
     )
-
-
-def list_for_model(session: Session, model_id: str) -> list[RefitJob]:
-    return list(session.scalars(select(RefitJob).where(RefitJob.model_id == model_id)
-                                .order_by(RefitJob.id)))

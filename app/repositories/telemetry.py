@@ -43,13 +43,6 @@ def insert_snapshots(session: Session, rows: Sequence[dict[str, Any]]) -> None:
     _insert(session, PrognosisSnapshot.__table__, rows)
 
 
-def batches_for(session: Session, valve_id: str) -> list[TelemetryBatch]:
-    """Every accepted batch of a valve in time order (for replay and refits)."""
-    return list(session.scalars(
-        select(TelemetryBatch).where(TelemetryBatch.valve_id == valve_id).order_by(TelemetryBatch.t0)
-    ))
-
-
 def snapshots(session: Session, valve_id: str, *, since: float | None,
               limit: int) -> list[PrognosisSnapshot]:
     stmt = select(PrognosisSnapshot).where(PrognosisSnapshot.valve_id == valve_id)

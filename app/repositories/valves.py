@@ -5,13 +5,13 @@ from __future__ import annotations
 from collections.abc import Iterable
 from typing import Any
 
+from prognostics.quantile_interpolation import interpolation_weight
 from sqlalchemy import ColumnElement, Row, bindparam, func, select, update
 from sqlalchemy.orm import Session
 
 from app.db.driver_statement import driver_statement
 from app.models import Valve
 from app.models.types import utcnow
-from app.rul_quantiles import interpolate
 
 SORT_COLUMNS = {
     "valve_id": Valve.valve_id,
@@ -115,12 +115,26 @@ def list_page(session: Session, *, site: str | None, sort: str, limit: int, offs
     return list(rows), int(total or 0)
 
 
+def rul_quantile_expression(quantile: float) -> Any:
+    """The RUL ``quantile`` as a SQL expression over the summary columns: the stored p10 for
+    0.1 (exact, from the draws), else interpolated between the neighbouring stored quantiles."""
+    if quantile == 0.1:
+        return Valve.rul_p10_s
+    columns = {"p05": Valve.rul_p05_s, "p50": Valve.rul_p50_s, "p95": Valve.rul_p95_s}
+    lo_key, hi_key, w = interpolation_weight(quantile)
+    lo, hi = columns[lo_key], columns[hi_key]
+    if w == 0.0:
+        return lo
+    if w == 1.0:
+        return hi
+    return lo + (hi - lo) * w
+
+
 def due(session: Session, *, horizon_s: float, quantile: float, site: str | None,
         limit: int) -> list[tuple[Row, float]]:
     """Listing rows of the valves whose RUL ``quantile`` (interpolated from the summary
     columns) is <= horizon, with that quantile."""
-    columns = {"p05": Valve.rul_p05_s, "p50": Valve.rul_p50_s, "p95": Valve.rul_p95_s}
-    expression: Any = Valve.rul_p10_s if quantile == 0.1 else interpolate(quantile, columns)
+    expression = rul_quantile_expression(quantile)
     # every quantile >= 0.05 is >= p05: a cheap, index-friendly necessary condition
     where: list[ColumnElement[bool]] = [expression <= horizon_s, Valve.rul_p05_s <= horizon_s]
     if site is not None:

@@ -20,7 +20,7 @@ class ValveIn(BaseModel):
 class RulSummary(BaseModel):
     mean: float | None
     p05: float | None
-    p10: float | None = Field(description="interpolated from p05 and p50 (normal quantiles)")
+    p10: float | None = Field(description="the 10th percentile of the RUL draws")
     p50: float | None
     p95: float | None
 

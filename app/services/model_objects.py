@@ -3,6 +3,7 @@ model version / surrogate id: rows of one version never change, so the caches ne
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from functools import lru_cache
 from typing import Any
 
@@ -22,13 +23,18 @@ def physics(model_id: str, version: int, params: dict[str, Any],
                    orjson.dumps(tuning, option=orjson.OPT_SORT_KEYS))
 
 
-_FITS: dict[int, SurrogateFit] = {}
+FIT_CACHE_SIZE = 1024  # surrogate fits kept, least recently used dropped first
+_FITS: OrderedDict[int, SurrogateFit] = OrderedDict()
 
 
 def surrogate_by_id(surrogate_id: int, load) -> SurrogateFit:
-    """The fit of a ready surrogate row; ``load(id)`` reads its JSON on the first use only
-    (a ready row's fit never changes)."""
+    """The fit of a ready surrogate row; ``load(id)`` reads its JSON on first use only (a
+    ready row's fit never changes). Holds the ``FIT_CACHE_SIZE`` most recently used fits."""
     fit = _FITS.get(surrogate_id)
     if fit is None:
         fit = _FITS[surrogate_id] = SurrogateFit.from_dict(load(surrogate_id))
+        if len(_FITS) > FIT_CACHE_SIZE:
+            _FITS.popitem(last=False)
+    else:
+        _FITS.move_to_end(surrogate_id)
     return fit

@@ -1,4 +1,4 @@
-"""From a library prognosis (already JSON-ready, see ``Prognosis.as_dict``) to the summary
+"""From a prognosis document (JSON-ready, see ``app.schemas.prognosis.prognosis_document``) to the summary
 columns used for sorting and filtering the fleet."""
 
 from __future__ import annotations

@@ -7,9 +7,9 @@ import threading
 
 from prognostics import FilterTuning, ValveParams, ingest, initial_estimate
 
-from app.repositories import telemetry as telemetry_repo
 from app.repositories import valves as valves_repo
 from tests.app.conftest import API
+from tests.app.stored import batches_of
 
 
 def _race(client, bodies, path=f"{API}/valves/v1/telemetry"):
@@ -36,7 +36,7 @@ def test_concurrent_batches_are_serialized(registered, db, samples):
     accepted = [i for i, c in enumerate(codes) if c == 200]
     assert accepted
     with db.read() as session:
-        stored = [(r.batch_id, r.t0, r.t1) for r in telemetry_repo.batches_for(session, "v1")]
+        stored = [(r.batch_id, r.t0, r.t1) for r in batches_of(session, "v1")]
         valve = valves_repo.get(session, "v1")
         samples_count, batches_count, estimate = valve.samples, valve.batches, valve.estimate
     # every accepted batch is stored once, in time order, and the counters saw every one of them
@@ -59,7 +59,7 @@ def test_raced_batch_id_is_stored_once(registered, db, samples):
     assert [r.status_code for r in responses] == [200] * 5
     assert sorted(r.json()["duplicate"] for r in responses) == [False, True, True, True, True]
     with db.read() as session:
-        assert len(telemetry_repo.batches_for(session, "v1")) == 1
+        assert len(batches_of(session, "v1")) == 1
         assert valves_repo.get(session, "v1").samples == 300
 
 

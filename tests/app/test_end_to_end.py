@@ -9,8 +9,8 @@ from prognostics import FilterTuning, SurrogateFit, ValveParams, ingest, initial
 from prognostics.simulate import paper_scenarios, simulate
 
 from app.repositories import valve_models as models_repo
-from tests.app.conftest import API, T0
 from app.schemas.prognosis import prognosis_document
+from tests.app.conftest import API, T0
 
 BATCH = 5000
 

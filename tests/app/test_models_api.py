@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 from prognostics import FilterTuning, ValveParams
 
-from app.repositories import jobs as jobs_repo
 from app.worker import run_once
 from tests.app.conftest import API, model_body
+from tests.app.stored import jobs_of
 
 
 def test_create_then_get(client, db):
@@ -22,7 +22,7 @@ def test_create_then_get(client, db):
         assert got[field] == value
     assert got["tuning"] == FilterTuning().as_dict()
     with db.read() as session:
-        jobs = [(j.model_version, j.status) for j in jobs_repo.list_for_model(session, "m1")]
+        jobs = [(j.model_version, j.status) for j in jobs_of(session, "m1")]
     assert jobs == [(1, "queued")]
 
 
@@ -82,7 +82,7 @@ def test_same_content_does_not_bump_version(client, db):
     assert response.status_code == 200
     assert response.json()["version"] == 1
     with db.read() as session:
-        assert len(jobs_repo.list_for_model(session, "m1")) == 1
+        assert len(jobs_of(session, "m1")) == 1
 
 
 def test_change_bumps_version_and_previous_surrogate_serves_until_ready(registered, db, samples):
@@ -122,7 +122,7 @@ def test_rapid_changes_supersede_unfitted_versions(client, db):
     while run_once(db) is not None:
         pass
     with db.read() as session:
-        statuses = [(j.model_version, j.status) for j in jobs_repo.list_for_model(session, "m1")]
+        statuses = [(j.model_version, j.status) for j in jobs_of(session, "m1")]
     assert statuses == [(1, "superseded"), (2, "superseded"), (3, "done")]
     model = client.get(f"{API}/models/m1").json()
     assert model["version"] == 3 and model["surrogate"]["status"] == "ready"

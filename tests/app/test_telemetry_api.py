@@ -9,12 +9,12 @@ import orjson
 import pytest
 from prognostics import FilterTuning, SurrogateFit, ValveParams, ingest, initial_estimate, predict
 
-from app.repositories import telemetry as telemetry_repo
 from app.repositories import valve_models as models_repo
 from app.repositories.samples import unpack
+from app.schemas.prognosis import prognosis_document
 from app.worker import run_once
 from tests.app.conftest import API, model_body
-from app.schemas.prognosis import prognosis_document
+from tests.app.stored import batches_of
 
 
 def _library_prognosis(batches, surrogate):
@@ -61,7 +61,7 @@ def test_batches_match_the_library_and_replay_exactly(registered, db, samples):
     _assert_same_prognosis(api, _library_prognosis(batches, _serving_fit(db)))
     with db.read() as session:
         stored = [(r.batch_id, r.n, r.t0, r.t1, unpack(r.t_s), unpack(r.command_ma), unpack(r.position_deg))
-                  for r in telemetry_repo.batches_for(session, "v1")]
+                  for r in batches_of(session, "v1")]
     assert [s[0] for s in stored] == ["b0", "b1", "b2"]
     for (_, n, t0, t1, t, u, y), b in zip(stored, batches, strict=True):
         assert (n, t0, t1) == (500, b.t[0], b.t[-1])

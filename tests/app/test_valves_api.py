@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from app.rul_quantiles import rul_quantile
+from prognostics.quantile_interpolation import interpolation_weight
 from tests.app.conftest import API, model_body
 
 
@@ -100,6 +100,11 @@ def test_maintenance_due_at_default_confidence(fleet):
     for item in due["items"]:
         assert item["rul_at_confidence_s"] == pytest.approx(p10[item["valve_id"]], rel=1e-12)
     assert fleet.get(f"{API}/maintenance/due", params={"horizon_s": 0}).json()["items"] == []
+
+
+def rul_quantile(rul: dict, q: float) -> float:
+    lo, hi, w = interpolation_weight(q)
+    return rul[lo] + w * (rul[hi] - rul[lo])
 
 
 @pytest.mark.parametrize("confidence", [0.5, 0.7, 0.95, 0.2])

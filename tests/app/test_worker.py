@@ -15,6 +15,7 @@ from app.repositories import jobs as jobs_repo
 from app.repositories import valve_models as models_repo
 from app.worker import run_once
 from tests.app.conftest import API, model_body
+from tests.app.stored import jobs_of
 
 
 def _enqueue(db, count):
@@ -46,7 +47,7 @@ def test_concurrent_claimers_never_share_a_job(db):
     flat = [j for c in claimed for j in c]
     assert sorted(flat) == ids  # every job once, none twice
     with db.read() as session:
-        assert {j.status for j in jobs_repo.list_for_model(session, "m1")} == {"running"}
+        assert {j.status for j in jobs_of(session, "m1")} == {"running"}
 
 
 def test_postgres_skip_locked_lets_a_second_worker_pass(postgres_url):
@@ -105,7 +106,7 @@ def test_failed_fit_marks_failed_and_old_surrogate_keeps_serving(registered, db,
     assert "degenerate" in model["surrogate"]["message"] and "1.1" in model["surrogate"]["message"]
     assert model["serving_surrogate_version"] == 1
     with db.read() as session:
-        statuses = [(j.model_version, j.status) for j in jobs_repo.list_for_model(session, "m1")]
+        statuses = [(j.model_version, j.status) for j in jobs_of(session, "m1")]
     assert statuses == [(1, "done"), (2, "failed")]
     p = client.post(f"{API}/valves/v1/telemetry", json=samples.slice(0, 100).body()).json()["prognosis"]
     assert p["surrogate_version"] == 1

@@ -1,7 +1,7 @@
 // The fleet page: one row per valve, most urgent first, updated live from /api/v1/ws.
 
-import { age, el, fixedHours, hours, num, pct, STALE_AFTER_S, STATUS_LABEL } from "./format.js";
-import { api, liveStream, setLiveState, showSignOut, signIn, takeTokenFromAddress } from "./session.js";
+import { age, el, finite, fixedHours, hours, num, pct, STALE_AFTER_S, STATUS_LABEL } from "./format.js";
+import { api, liveStream, setLiveState, startPage } from "./session.js";
 
 const STATUS_RANK = { end_of_life: 0, tracking: 1, converging: 2, no_data: 3 };
 const valves = new Map(); // valve_id -> {valve_id, label, site, model_id, last_t, prognosis}
@@ -11,7 +11,6 @@ let siteFilter = "";
 let histogram = null;
 let renderPending = false;
 
-const finite = (v) => (Number.isFinite(v) ? v : null);
 const rulP50 = (item) => finite(item.prognosis?.rul_s?.p50);
 const rulP05 = (item) => finite(item.prognosis?.rul_s?.p05);
 const ageOf = (item) => (item.last_t ? Date.now() / 1000 - item.last_t : null);
@@ -181,9 +180,7 @@ function showError(error) {
 }
 
 async function main() {
-  takeTokenFromAddress();
-  const info = await signIn();
-  showSignOut(info);
+  await startPage();
   document.getElementById("fleet").hidden = false;
   for (const th of document.querySelectorAll("#fleet-table th[data-sort]")) {
     th.addEventListener("click", () => {

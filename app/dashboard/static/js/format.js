@@ -12,6 +12,9 @@ export function num(value, digits = 2) {
   return value.toFixed(digits);
 }
 
+/** A finite number, or null (NaN, infinities, null and undefined). */
+export const finite = (v) => (Number.isFinite(v) ? v : null);
+
 export const hours = (seconds) => (seconds === null || seconds === undefined ? null : seconds / HOUR_S);
 
 /** Usage hours in fixed notation (a RUL of 7 s reads 0.00 h, not 1.9e-3). */

@@ -39,14 +39,16 @@ export async function api(path, params = {}) {
 // -> {auth_required, role, can_read}; GET /session always answers 200 (no console noise)
 export const session = () => api("/session");
 
+const refusal = (info) => (info.role ? `A key with role "${info.role}" may not read the fleet.`
+                                      : "That key is not known.");
+
 /** Resolve once the browser holds a key that may read (or none is needed). */
 export async function signIn() {
   let info = await session();
   if (info.can_read) return info;
   const form = document.getElementById("sign-in");
   const message = form.querySelector("[data-role=message]");
-  message.textContent = apiKey() ? (info.role ? `A key with role "${info.role}" may not read the fleet.`
-                                              : "That key is not known.") : "";
+  message.textContent = apiKey() ? refusal(info) : "";
   form.hidden = false;
   form.querySelector("input").focus();
   return new Promise((resolve) => {
@@ -55,8 +57,7 @@ export async function signIn() {
       sessionStorage.setItem(STORAGE_KEY, form.querySelector("input").value.trim());
       info = await session();
       if (!info.can_read) {
-        message.textContent = info.role ? `A key with role "${info.role}" may not read the fleet.`
-                                        : "That key is not known.";
+        message.textContent = refusal(info);
         return;
       }
       form.removeEventListener("submit", onSubmit);
@@ -76,6 +77,14 @@ export function showSignOut(info) {
     forgetKey();
     window.location.reload();
   });
+}
+
+/** What every page does first: take a ?token= key, sign in, offer sign-out; -> session info. */
+export async function startPage() {
+  takeTokenFromAddress();
+  const info = await signIn();
+  showSignOut(info);
+  return info;
 }
 
 /**

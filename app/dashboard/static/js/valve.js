@@ -1,8 +1,8 @@
 // One valve: b, w_b, RUL and f_m over usage time with their spread, the recent position trace
 // against the command, a usage-range selection and a CSV export; appended to live.
 
-import { age, el, fixedHours, hours, num, pct, STALE_AFTER_S, STATUS_LABEL } from "./format.js";
-import { api, liveStream, setLiveState, showSignOut, signIn, takeTokenFromAddress } from "./session.js";
+import { age, el, finite, fixedHours, hours, num, pct, STALE_AFTER_S, STATUS_LABEL } from "./format.js";
+import { api, liveStream, setLiveState, startPage } from "./session.js";
 
 const valveId = decodeURIComponent(window.location.pathname.replace(/\/+$/, "").split("/").pop());
 const TRACE_S = 120;
@@ -16,14 +16,13 @@ let range = "all";
 const charts = {};
 let syncing = false;
 
-const finite = (v) => (Number.isFinite(v) ? v : null);
 const plus = (m, s, k) => (finite(m) === null || finite(s) === null ? null : m + k * s);
 
 function columns() {
   const cols = { x: [], b: [[], [], []], w: [[], [], []], rul: [[], [], []], fm: [[], [], []] };
   for (const snap of snapshots) {
     const p = snap.prognosis;
-    cols.x.push(snap.usage_time_s / 3600);
+    cols.x.push(hours(snap.usage_time_s));
     const fr = p.friction ?? {}, wr = p.wear_rate ?? {}, rul = p.rul_s ?? {}, mf = p.moving_fraction ?? {};
     cols.b[0].push(finite(fr.mean)); cols.b[1].push(plus(fr.mean, fr.std, -2)); cols.b[2].push(plus(fr.mean, fr.std, 2));
     cols.w[0].push(finite(wr.mean)); cols.w[1].push(plus(wr.mean, wr.std, -2)); cols.w[2].push(plus(wr.mean, wr.std, 2));
@@ -80,14 +79,14 @@ function traceChart() {
 }
 
 function applyRange() {
-  const lastH = snapshots.length ? snapshots[snapshots.length - 1].usage_time_s / 3600 : null;
+  const lastH = snapshots.length ? hours(snapshots[snapshots.length - 1].usage_time_s) : null;
   for (const u of Object.values(charts)) {
     if (!u.usage || lastH === null) continue;
     if (range === "all") {
       const xs = u.data[0];
       if (xs.length) u.setScale("x", { min: xs[0], max: xs[xs.length - 1] > xs[0] ? xs[xs.length - 1] : xs[0] + 1e-3 });
     } else {
-      u.setScale("x", { min: Math.max(0, lastH - Number(range) / 3600), max: lastH });
+      u.setScale("x", { min: Math.max(0, lastH - hours(Number(range))), max: lastH });
     }
   }
 }
@@ -144,7 +143,7 @@ async function loadTrace() {
 }
 
 async function loadValve() {
-  // the fleet listing carries label, site and model; one page of it is enough to find the valve
+  // the fleet listing carries label, site and model: page through it until the valve turns up
   for (let offset = 0; ; offset += 1000) {
     const page = await api("/prognoses", { limit: 1000, offset });
     valve = page.items.find((v) => v.valve_id === valveId) ?? null;
@@ -174,7 +173,7 @@ function csv() {
   const x = charts["chart-rul"].scales.x;
   // the snapshots in the usage range the charts show (selection or zoom)
   const shown = (h) => !Number.isFinite(x.min) || (h >= x.min - 1e-9 && h <= x.max + 1e-9);
-  const rows = snapshots.filter((s) => shown(s.usage_time_s / 3600));
+  const rows = snapshots.filter((s) => shown(hours(s.usage_time_s)));
   const header = ["last_t", "usage_time_s", "samples", "status", "friction_mean", "friction_std",
                   "wear_rate_mean", "wear_rate_std", "rul_mean_s", "rul_p05_s", "rul_p50_s", "rul_p95_s",
                   "moving_fraction_mean", "moving_fraction_p05", "moving_fraction_p95",
@@ -204,9 +203,7 @@ function showError(error) {
 }
 
 async function main() {
-  takeTokenFromAddress();
-  const info = await signIn();
-  showSignOut(info);
+  await startPage();
   document.getElementById("valve").hidden = false;
   bandChart("chart-friction", { label: "b", color: "#b5462f", fill: "rgba(181, 70, 47, 0.15)", yLabel: "b" });
   bandChart("chart-wear", { label: "w_b", color: "#7a4fb0", fill: "rgba(122, 79, 176, 0.15)", yLabel: "w_b" });
