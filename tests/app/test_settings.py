@@ -37,9 +37,15 @@ def test_settings_read_the_environment(monkeypatch):
     assert settings.max_body_bytes == 4096
 
 
-def test_default_database_is_a_sqlite_file_in_the_working_directory(monkeypatch):
-    monkeypatch.delenv("VALVE_HEALTH_DATABASE_URL", raising=False)
-    assert Settings().database_url == "sqlite:///./valve_health.db"
+def test_settings_refuse_an_open_api_off_loopback_and_so_does_create_app():
+    from app.main import create_app
+
+    with pytest.raises(UnsafeSettingsError, match="'0.0.0.0'"):
+        Settings(host="0.0.0.0", api_keys="")
+    Settings(host="0.0.0.0", api_keys="k:admin")
+    copied = Settings().model_copy(update={"host": "0.0.0.0"})  # a copy skips validation
+    with pytest.raises(UnsafeSettingsError):
+        create_app(copied)
 
 
 @pytest.mark.parametrize("host, loopback", [

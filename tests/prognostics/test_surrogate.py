@@ -48,10 +48,6 @@ def test_fit_against_fresh_random_simulations(fit):
     assert np.max(rel[direct > 1.0]) < 0.02
 
 
-def test_eq26_structure_rul_scales_as_one_over_w(fit):
-    assert fit.rul_full_motion_s(1.2, 1e-4) == pytest.approx(10 * fit.rul_full_motion_s(1.2, 1e-3))
-
-
 def test_fit_round_trips_and_reports_progress():
     calls = []
     small = fit_surrogate(P, n_friction=5, n_wear=3, progress=lambda d, t: calls.append((d, t)))

@@ -27,12 +27,12 @@ def test_session_on_an_open_api(client):
     assert client.get(f"{API}/session").json() == {"auth_required": False, "role": None, "can_read": True}
 
 
-@pytest.mark.parametrize("path", [f"{API}/prognoses", f"{API}/valves/v1/samples"])
-def test_reads_need_a_read_role(make_client, path):
+@pytest.mark.parametrize("path, status", [(f"{API}/prognoses", 200), (f"{API}/valves/v1/samples", 404)])
+def test_reads_need_a_read_role(make_client, path, status):
     client = make_client(api_keys=KEYS)
     assert client.get(path).status_code == 401
     assert client.get(path, headers={"Authorization": "Bearer ing"}).status_code == 403
-    assert client.get(path, headers={"Authorization": "Bearer rd"}).status_code in (200, 404)
+    assert client.get(path, headers={"Authorization": "Bearer rd"}).status_code == status  # no valve v1
 
 
 def test_fleet_prognoses_in_full_lowest_rul_first(registered, samples):

@@ -30,8 +30,8 @@ def test_valve_on_unknown_model_is_422(client):
 
 @pytest.mark.parametrize("path", ["bad id", "x" * 65, "-leading"])
 def test_bad_ids_are_422(client, path):
-    assert client.put(f"{API}/valves/{path}", json={"model_id": "m1"}).status_code in (404, 422)
-    assert client.put(f"{API}/models/{path}", json=model_body()).status_code in (404, 422)
+    assert client.put(f"{API}/valves/{path}", json={"model_id": "m1"}).status_code == 422
+    assert client.put(f"{API}/models/{path}", json=model_body()).status_code == 422
 
 
 def test_prognosis_before_and_after_data(registered, samples):
