@@ -3,6 +3,7 @@ filter runs in the ingestion thread pool, so large batches never block the event
 
 from __future__ import annotations
 
+from concurrent.futures import Executor
 from typing import Annotated
 
 from fastapi import APIRouter, Path, Request
@@ -38,16 +39,21 @@ def _inline(node, ref: str, target):
     return node
 
 
-# The two ingestion routes take the Request and call the checks themselves (authorize_request,
-# read_body) instead of declaring them as dependencies: FastAPI's dependency resolution costs
+# The two ingestion routes take the Request and call the checks themselves (``_accept``:
+# authorize_request, read_body) instead of declaring them as dependencies: FastAPI's dependency resolution costs
 # ~0.7 ms a request, a fifth of a 600-sample batch end to end. They also answer with orjson
 # bytes (JSONBytes) instead of validating the response model; tests check the documents
 # against TelemetryOut / FleetTelemetryOut. The path parameter keeps its pattern.
 _SECURITY = {"security": [{"HTTPBearer": []}]}
 
 
-def _settings(request: Request) -> Settings:
-    return request.app.state.settings
+async def _accept(request: Request) -> tuple[bytes, TelemetryLimits, Database, Executor]:
+    """Authorize an ingestion request and read its body -> (body, limits, database, the
+    prognostics executor)."""
+    settings: Settings = request.app.state.settings
+    authorize_request(request, "ingest")
+    body = await read_body(request, settings.max_body_bytes)
+    return body, TelemetryLimits.from_settings(settings), request.app.state.db, request.app.state.prognostics_executor
 
 
 @router.post("/valves/{valve_id}/telemetry", response_model=TelemetryOut,
@@ -57,14 +63,10 @@ def _settings(request: Request) -> Settings:
                         409: {"description": "batch not after the last accepted sample"},
                         413: {"description": "body or batch too large"}})
 async def post_valve_telemetry(valve_id: ValveId, request: Request) -> JSONBytes:
-    settings = _settings(request)
-    authorize_request(request, "ingest")
-    body = await read_body(request, settings.max_body_bytes)
-    db: Database = request.app.state.db
-    executor = request.app.state.prognostics_executor
+    body, limits, db, executor = await _accept(request)
 
     def work() -> dict:
-        batch = parse_valve_batch(body, valve_id, TelemetryLimits.from_settings(settings))
+        batch = parse_valve_batch(body, valve_id, limits)
         (result,) = ingest_batches(db, [batch], valve_loc=("path", "valve_id"), executor=executor)
         return {"accepted": result["accepted"], "duplicate": result["duplicate"],
                 "prognosis": result["prognosis"]}
@@ -80,14 +82,10 @@ async def post_valve_telemetry(valve_id: ValveId, request: Request) -> JSONBytes
                         413: {"description": "body or a batch too large"}})
 async def post_fleet_telemetry(request: Request) -> JSONBytes:
     """All batches are validated and applied in one transaction: one bad batch rejects the request."""
-    settings = _settings(request)
-    authorize_request(request, "ingest")
-    body = await read_body(request, settings.max_body_bytes)
-    db: Database = request.app.state.db
-    executor = request.app.state.prognostics_executor
+    body, limits, db, executor = await _accept(request)
 
     def work() -> dict:
-        batches = parse_fleet_batches(body, TelemetryLimits.from_settings(settings))
+        batches = parse_fleet_batches(body, limits)
         results = ingest_batches(db, batches, executor=executor)
         return {"accepted": sum(r["accepted"] for r in results),
                 "duplicates": sum(1 for r in results if r["duplicate"]), "results": results}
