@@ -9,10 +9,11 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 
 from app.api import errors
-from app.api.blocking import make_executor
+from app.api.blocking import make_executor, make_prognostics_executor
 from app.api.routes import dashboard_data, health, maintenance, models, telemetry, valves, ws
 from app.dashboard import install as install_dashboard
-from app.db import Database, WalCheckpointer
+from app.db.checkpointer import WalCheckpointer
+from app.db.engine import Database
 from app.events import EventHub
 from app.settings import Settings, get_settings
 
@@ -24,11 +25,12 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
                apply_migrations: bool = False) -> FastAPI:
     """The ASGI app. ``serve`` passes ``start_worker``/``apply_migrations``; tests leave them off."""
     settings = settings or get_settings()
+    settings.check_safe_to_serve()  # Settings refuses these at validation; a model_copy skips it
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         if apply_migrations:
-            from app.schema import upgrade
+            from app.db.migrate import upgrade
 
             upgrade(settings.database_url)
         background_checkpoints = settings.sqlite_checkpoint_s > 0
@@ -41,6 +43,7 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
             checkpointer.start()
         app.state.db = db
         app.state.ingest_executor = make_executor(settings.ingest_threads)
+        app.state.prognostics_executor = make_prognostics_executor()
         app.state.events = EventHub(db)  # live prognoses for the WebSocket, from any process
         await app.state.events.start()
         worker = None
@@ -56,6 +59,7 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
                 worker.stop()
             await app.state.events.stop()
             app.state.ingest_executor.shutdown(wait=True)
+            app.state.prognostics_executor.shutdown(wait=True)
             if checkpointer is not None:
                 checkpointer.stop()
             db.dispose()

@@ -8,7 +8,7 @@ from typing import Any
 from sqlalchemy import bindparam, insert, select
 from sqlalchemy.orm import Session
 
-from app.db import driver_statement
+from app.db.driver_statement import driver_statement
 from app.models import PrognosisSnapshot, TelemetryBatch
 
 
@@ -41,13 +41,6 @@ def insert_batches(session: Session, rows: Sequence[dict[str, Any]]) -> None:
 
 def insert_snapshots(session: Session, rows: Sequence[dict[str, Any]]) -> None:
     _insert(session, PrognosisSnapshot.__table__, rows)
-
-
-def batches_for(session: Session, valve_id: str) -> list[TelemetryBatch]:
-    """Every accepted batch of a valve in time order (for replay and refits)."""
-    return list(session.scalars(
-        select(TelemetryBatch).where(TelemetryBatch.valve_id == valve_id).order_by(TelemetryBatch.t0)
-    ))
 
 
 def snapshots(session: Session, valve_id: str, *, since: float | None,

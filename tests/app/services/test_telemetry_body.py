@@ -1,0 +1,168 @@
+"""The fleet body's one-pass validation (``parse_fleet_batches``) against validating each batch on
+its own (``_batch``, the reference): same batches for valid bodies, the same first error for
+invalid ones."""
+
+from __future__ import annotations
+
+import numpy as np
+import orjson
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from app.errors import ServiceError
+from app.services.telemetry_body import TelemetryLimits, _batch, _loads, parse_fleet_batches, parse_valve_batch
+from app.settings import Settings
+
+LIMITS = TelemetryLimits.from_settings(Settings(max_batch_samples=50))
+
+MUTATIONS = {
+    "none": lambda b, i: None,
+    "bool sample": lambda b, i: b["command_ma"].__setitem__(i % len(b["command_ma"]), True),
+    "string sample": lambda b, i: b["position_deg"].__setitem__(i % len(b["position_deg"]), "1.0"),
+    "not increasing": lambda b, i: b["t"].__setitem__(i % len(b["t"]), -1.0),
+    "out of band": lambda b, i: b["command_ma"].__setitem__(i % len(b["command_ma"]), 25.0),
+    "position out of band": lambda b, i: b["position_deg"].__setitem__(i % len(b["position_deg"]), -90.0),
+    "short column": lambda b, i: b["position_deg"].pop(),
+    "missing column": lambda b, i: b.pop("t"),
+    "empty column": lambda b, i: b.__setitem__("command_ma", []),
+    "too many samples": lambda b, i: b.__setitem__("t", list(range(60))),
+    "bad valve id": lambda b, i: b.__setitem__("valve_id", "no spaces"),
+    "bad batch id": lambda b, i: b.__setitem__("batch_id", ""),
+    "unknown field": lambda b, i: b.__setitem__("extra", 1),
+    "not an object": lambda b, i: b.clear() or b.update({"__list__": True}),
+}
+
+
+def _body(n_batches: int, lengths: list[int], offsets: list[float]) -> dict:
+    batches = []
+    for k in range(n_batches):
+        n = lengths[k % len(lengths)]
+        t0 = offsets[k % len(offsets)]
+        batches.append({"valve_id": f"v{k % 3}", "batch_id": f"b{k}",
+                        "t": [t0 + 0.1 * j for j in range(n)],
+                        "command_ma": [4.0 + 16.0 * ((j * 7) % 11) / 10.0 for j in range(n)],
+                        "position_deg": [float((j * 13) % 90) for j in range(n)]})
+    return {"batches": batches}
+
+
+def _reference(raw: bytes):
+    return [_batch(item, ("body", "batches", i), LIMITS, valve_id=None)
+            for i, item in enumerate(orjson.loads(raw)["batches"])]
+
+
+def _outcome(fn):
+    try:
+        batches = fn()
+    except ServiceError as exc:
+        return ("error", type(exc).__name__, exc.detail())
+    return ("ok", [(b.valve_id, b.batch_id, b.loc, b.t_s.tolist(), b.command_ma.tolist(), b.position_deg.tolist())
+                   for b in batches])
+
+
+@settings(max_examples=150, deadline=None)
+@given(n_batches=st.integers(1, 6), lengths=st.lists(st.integers(1, 8), min_size=1, max_size=4),
+       offsets=st.lists(st.floats(-1e6, 1e9), min_size=1, max_size=3),
+       mutations=st.lists(st.tuples(st.integers(0, 5), st.sampled_from(sorted(MUTATIONS)), st.integers(0, 20)),
+                          max_size=3))
+def test_fleet_parsing_equals_batch_by_batch(n_batches, lengths, offsets, mutations):
+    body = _body(n_batches, lengths, offsets)
+    for k, name, i in mutations:
+        item = body["batches"][k % n_batches]
+        if not isinstance(item, dict):
+            continue
+        try:
+            MUTATIONS[name](item, i)
+        except (KeyError, IndexError, ZeroDivisionError):  # the column is gone or empty already
+            pass
+        if "__list__" in item:
+            body["batches"][k % n_batches] = [1, 2]
+    raw = orjson.dumps(body)
+    assert _outcome(lambda: parse_fleet_batches(raw, LIMITS)) == _outcome(lambda: _reference(raw))
+
+
+@pytest.mark.parametrize("name", sorted(MUTATIONS))
+@pytest.mark.parametrize("where", [0, 2])
+def test_each_problem_is_reported_like_batch_by_batch(name, where):
+    body = _body(3, [4, 2, 5], [0.0, 100.0])
+    MUTATIONS[name](body["batches"][where], 1)
+    if "__list__" in body["batches"][where]:
+        body["batches"][where] = [1, 2]
+    raw = orjson.dumps(body)
+    got, expected = _outcome(lambda: parse_fleet_batches(raw, LIMITS)), _outcome(lambda: _reference(raw))
+    assert got == expected
+    assert (got[0] == "ok") == (name == "none")
+
+
+def test_fleet_batches_are_separate_arrays_of_the_right_lengths():
+    raw = orjson.dumps(_body(4, [3, 1, 5], [0.0, 1e9]))
+    batches = parse_fleet_batches(raw, LIMITS)
+    assert [b.n for b in batches] == [3, 1, 5, 3]
+    for b in batches:
+        assert b.t_s.dtype == np.float64 and b.t_s.flags.c_contiguous
+    with pytest.raises(ServiceError):
+        parse_fleet_batches(orjson.dumps({"batches": [{"valve_id": "v", "t": [1.0, 1.0], "command_ma": [4.0, 4.0],
+                                                       "position_deg": [0.0, 0.0]}]}), LIMITS)
+
+
+GOOD = b'{"t": [1, 2.5, 3], "command_ma": [4, 5.5, 20], "position_deg": [0.0, -0.0, 90]'
+RAW = {
+    "plain": GOOD + b'}',
+    "batch id": GOOD + b', "batch_id": "a[b]"}',
+    "escaped bracket in batch id": GOOD + b', "batch_id": "a\\u005b"}',
+    "null batch id": GOOD + b', "batch_id": null}',
+    "nested array": b'{"t": [[1], 2.5, 3], "command_ma": [4, 5.5, 20], "position_deg": [0.0, 1.0, 90]}',
+    "nested at the end": b'{"t": [1, 2.5, [3]], "command_ma": [4, 5.5, 20], "position_deg": [0.0, 1.0, 90]}',
+    "duplicate key": GOOD + b', "t": [7, 8, 9]}',
+    "duplicate batch id key": GOOD + b', "batch_id": "x", "batch_id": "y"}',
+    "byte-order mark": b"\xef\xbb\xbf" + GOOD + b'}',
+    "big integer": b'{"t": [1, 2, 123456789012345678901234567890], "command_ma": [4, 5, 6], "position_deg": [0, 1, 2]}',
+    "uint64": b'{"t": [1, 2, 18446744073709551615], "command_ma": [4, 5, 6], "position_deg": [0, 1, 2]}',
+    "overflowing float": b'{"t": [1, 2, 1e400], "command_ma": [4, 5, 6], "position_deg": [0, 1, 2]}',
+    "null sample": b'{"t": [1, 2, null], "command_ma": [4, 5, 6], "position_deg": [0, 1, 2]}',
+    "lone surrogate": GOOD + b', "batch_id": "\\ud800"}',
+    "trailing comma": b'{"t": [1, 2,], "command_ma": [4, 5], "position_deg": [0, 1]}',
+    "trailing garbage": GOOD + b'} x',
+    "not an object": b'[1, 2, 3]',
+    "empty": b'',
+}
+
+
+def _single_reference(raw: bytes):
+    return [_batch(_loads(raw), ("body",), LIMITS, valve_id="v1")]
+
+
+@pytest.mark.parametrize("name", sorted(RAW))
+def test_raw_single_bodies_like_the_reference(name):
+    raw = RAW[name]
+    assert _outcome(lambda: [parse_valve_batch(raw, "v1", LIMITS)]) == _outcome(lambda: _single_reference(raw))
+
+
+@pytest.mark.parametrize("name", sorted(RAW))
+def test_raw_fleet_bodies_like_the_reference(name):
+    inner = RAW[name]
+    if inner.startswith(b"{"):
+        inner = b'{"valve_id": "v2", ' + inner[1:]
+    raw = b'{"batches": [' + inner + b', {"valve_id": "v3", "t": [5], "command_ma": [4], "position_deg": [1]}]}'
+
+    def reference():
+        return [_batch(item, ("body", "batches", i), LIMITS, valve_id=None)
+                for i, item in enumerate(_loads(raw)["batches"])]
+
+    assert _outcome(lambda: parse_fleet_batches(raw, LIMITS)) == _outcome(reference)
+
+
+def test_duplicate_top_level_key_is_not_taken_from_the_first():
+    raw = (b'{"batches": [{"valve_id": "v1", "t": [1], "command_ma": [4], "position_deg": [0]}], '
+           b'"batches": [{"valve_id": "v2", "t": [1], "command_ma": [4], "position_deg": [0]}]}')
+    assert [b.valve_id for b in parse_fleet_batches(raw, LIMITS)] == ["v2"]  # as orjson reads it
+
+
+def test_plain_bodies_take_the_fast_path_and_doubtful_ones_do_not():
+    from app.services.telemetry_body import _fast_batches
+
+    for name in ("plain", "batch id", "null batch id", "uint64"):
+        assert _fast_batches(RAW[name], LIMITS, valve_id="v1") is not None, name
+    for name in ("nested array", "nested at the end", "duplicate key", "duplicate batch id key", "byte-order mark",
+                 "escaped bracket in batch id", "big integer", "null sample", "lone surrogate"):
+        assert _fast_batches(RAW[name], LIMITS, valve_id="v1") is None, name
