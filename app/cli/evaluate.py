@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import shutil
 import sys
 from pathlib import Path
 
@@ -15,16 +16,71 @@ from rich.table import Table
 
 
 def _jsonable(obj):
+    if hasattr(obj, "item") and not isinstance(obj, (list, dict)):  # numpy scalars
+        obj = obj.item()
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     if isinstance(obj, dict):
         return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_jsonable(v) for v in obj]
     return obj
+
+
+def _fmt(v, spec: str = ".3f") -> str:
+    return "-" if v is None else format(v, spec)
+
+
+def cmd_family(args: argparse.Namespace, console: Console) -> int:
+    from prognostics.evaluation import evaluate_family
+
+    plot = None
+    if args.plots:
+        from app.cli.plots import plot_scenario as plot
+    with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
+                  TimeRemainingColumn(), console=console, transient=args.json) as progress:
+        task = progress.add_task(f"family {args.seed}: {args.family} valve types", total=float(args.family))
+        fam = evaluate_family(args.family, args.seed,
+                              progress=lambda i, f: progress.update(task, completed=i + f))
+    summary = _jsonable(fam.summary())
+    if plot is not None:
+        out = Path(args.plots)
+        for vt, result in zip(fam.types, fam.results):
+            console.print(f"wrote {plot(result, out / f'{vt.name}.png')}")
+    if args.json:
+        json.dump(summary, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+        return 0
+    table = Table(title=f"valve family {args.seed} (alpha = 0.25, window 25-90% of EOL; paper's eq. 26 in brackets)")
+    for col in ("type", "wear", "f_m", "dt s", "rad/s", "EOL h", "in_alpha", "cover90", "width",
+                "steady90", "conv.", "conv. in_alpha"):
+        table.add_column(col, justify="right")
+    for r in summary["types"]:
+        p = r["paper"]
+        table.add_row(r["name"], r["wear_mode"], f"{r['moving_fraction']:.2f}", f"{r['sample_period_s']:g}",
+                      f"{r['nominal_speed_rad_s']:.2f}", f"{r['eol_true_s'] / 3600:.2f}",
+                      f"{_fmt(r['in_alpha'])} [{_fmt(p['in_alpha'])}]",
+                      f"{_fmt(r['coverage90'])} [{_fmt(p['coverage90'])}]", _fmt(r["rel_width90"]),
+                      f"{_fmt(r['steadiness90'])} [{_fmt(p['steadiness90'])}]",
+                      _fmt(r["convergence_fraction"], ".0%") if r["convergence_fraction"] is not None else "never",
+                      _fmt(r["converged_in_alpha"]))
+    for label in ("worst", "median"):
+        agg = summary[label]
+        table.add_row(label, "", "", "", "", "", f"{_fmt(agg.get('in_alpha'))} [{_fmt(agg['paper'].get('in_alpha'))}]",
+                      f"{_fmt(agg.get('coverage90'))} [{_fmt(agg['paper'].get('coverage90'))}]",
+                      _fmt(agg.get("rel_width90")),
+                      f"{_fmt(agg.get('steadiness90'))} [{_fmt(agg['paper'].get('steadiness90'))}]",
+                      _fmt(agg.get("convergence_fraction"), ".0%") if agg.get("convergence_fraction") is not None
+                      else "never", _fmt(agg.get("converged_in_alpha")))
+    # the family table is wide: never squeeze it below a readable width (a narrow terminal wraps)
+    Console(width=max(shutil.get_terminal_size().columns, 150)).print(table)
+    return 0
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from prognostics.evaluation import evaluate
-    from prognostics.simulate import paper_scenarios
+    from prognostics.simulate import paper_nominal_params, paper_scenarios
+    from prognostics.valve import ValveParams
 
     names = args.scenario or list(paper_scenarios())
     console = Console(stderr=True)
@@ -35,10 +91,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             console.print(f"valve-health evaluate: --plots needs matplotlib ({exc}); "
                           "install it with pip install 'valve-health[eval]'")
             return 2
+    if args.family:
+        return cmd_family(args, console)
+    params = paper_nominal_params() if args.valve == "paper" else ValveParams()
     with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
                   TimeRemainingColumn(), console=console, transient=args.json) as progress:
         tasks = {name: progress.add_task(f"scenario {name}", total=1.0) for name in names}
-        ev = evaluate(seed=args.seed, names=names,
+        ev = evaluate(params, seed=args.seed, names=names,
                       progress=lambda name, f: progress.update(tasks[name], completed=f))
     summary = _jsonable(ev.summary())
     if args.plots:
@@ -50,7 +109,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         json.dump(summary, sys.stdout, indent=2)
         sys.stdout.write("\n")
     else:
-        table = Table(title="valve-health evaluation (alpha = 0.25, window 25-90% of EOL)")
+        table = Table(title=f"valve-health evaluation, {args.valve} valve (alpha = 0.25, window 25-90% of EOL)")
         for col in ("scenario", "in_alpha", "paper in_alpha", "coverage90", "rel_width90", "convergence_s",
                     "eol_true_s", "f_m true/est"):
             table.add_column(col, justify="right")
@@ -74,4 +133,9 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=1, help="simulation seed (scenario i uses seed + i)")
     p.add_argument("--scenario", action="append", choices=["friction", "resistance", "combined75", "combined50"],
                    help="run only this scenario (repeatable)")
+    p.add_argument("--valve", choices=["default", "paper"], default="default",
+                   help="the paper's scenarios on the default valve model or on the paper's nominal actuator")
+    p.add_argument("--family", type=int, metavar="N", default=0,
+                   help="instead, draw N valve types of family --seed inside the supported envelope "
+                        "(docs/envelope.md) and run a whole life of each")
     p.set_defaults(func=cmd_evaluate)

@@ -83,12 +83,15 @@ class Prognosis(BaseModel):
     rul_s: Quantiles
     rul_full_motion_s: Quantiles
     eol_usage_s: Quantiles
-    converged: bool
-    converged_usage_s: float | None = Field(None, description="usage time at which the filter converged, s")
-    status: str = Field(description="no_data | converging | tracking | end_of_life")
+    converged: bool = Field(description="the RUL comes from the learned wear trend: the estimate is usable "
+                            "(in the family evaluation, 94-100% of such predictions are within 25% of the "
+                            "true RUL; see docs/envelope.md)")
+    converged_usage_s: float | None = Field(
+        None, description="usage time at which the filter's wear-rate spread first reached 50%, s")
+    status: str = Field(description="no_data | learning (RUL served, not yet usable) | tracking | end_of_life")
     in_domain: bool | None = None
     unbounded_fraction: float | None = Field(
-        None, description="share of RUL draws with a non-positive wear rate (capped RUL)")
+        None, description="share of RUL draws that never reach end of life (a learned trend that stops wear; capped RUL)")
     wear_trend_slope: float | None = Field(
         None, description="learned change of the wear rate with friction, dw_b/db (0: constant wear rate, eq. 26)")
 

@@ -3,7 +3,7 @@
 import { age, el, finite, fixedHours, hours, num, pct, STALE_AFTER_S, STATUS_LABEL } from "./format.js";
 import { api, liveStream, setLiveState, startPage } from "./session.js";
 
-const STATUS_RANK = { end_of_life: 0, tracking: 1, converging: 2, no_data: 3 };
+const STATUS_RANK = { end_of_life: 0, tracking: 1, learning: 2, no_data: 3 };
 const valves = new Map(); // valve_id -> {valve_id, label, site, model_id, last_t, prognosis}
 let sortKey = "urgency";
 let sortDir = 1;

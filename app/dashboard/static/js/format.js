@@ -35,7 +35,7 @@ export function age(seconds) {
 }
 
 export const STATUS_LABEL = {
-  no_data: "no data", converging: "converging", tracking: "tracking", end_of_life: "end of life",
+  no_data: "no data", learning: "learning", tracking: "tracking", end_of_life: "end of life",
 };
 
 export function el(tag, attrs = {}, ...children) {
