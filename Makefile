@@ -19,8 +19,15 @@ test-fast: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/valve-health demo
 
+# the paper's scenarios on the default and the paper's valve, then three valve families whose
+# seeds were never used for tuning (the defaults were chosen on family 101)
+FAMILY_SEEDS ?= 202 303 404
 evaluate: $(STAMP)
-	$(VENV)/bin/valve-health evaluate --json --plots docs/plots
+	$(VENV)/bin/valve-health evaluate --json --plots docs/plots > docs/evaluation.json
+	$(VENV)/bin/valve-health evaluate --valve paper --json --plots docs/plots/paper-valve > docs/evaluation-paper-valve.json
+	for s in $(FAMILY_SEEDS); do \
+	  $(VENV)/bin/valve-health evaluate --family 8 --seed $$s --json --plots docs/plots/family$$s > docs/evaluation-family$$s.json || exit 1; \
+	done
 
 bench: $(STAMP)
 	$(PY) -m bench

@@ -80,7 +80,8 @@ class FilterTuning:
             if value is None and f.name in _DERIVED:
                 continue
             if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-                raise ValveModelError(f"tuning {f.name} must be a finite number, was {value!r}")
+                raise ValveModelError(f"tuning {f.name} must be a finite number, was {value!r}",
+                                      field=f.name, value=value)
         positive = ("initial_wear_rate", "initial_wear_rel_std", "initial_friction_rel_std",
                     "initial_speed_std", "process_noise_position", "process_noise_speed",
                     "target_spread_initial", "target_spread_final", "spread_gain",
@@ -88,18 +89,21 @@ class FilterTuning:
                     "moving_block_s", "trend_interval_s", "trend_warmup_s", "min_wear_rel_std", "min_friction_rel_std", "rul_cap_s")
         for name in positive:
             if getattr(self, name) is not None and getattr(self, name) <= 0:
-                raise ValveModelError(f"tuning {name} must be positive, was {getattr(self, name)!r}")
+                raise ValveModelError(f"tuning {name} must be positive, was {getattr(self, name)!r}",
+                                      field=name, value=getattr(self, name))
         if self.process_noise_friction < 0:
             raise ValveModelError(
-                f"tuning process_noise_friction must be non-negative, was {self.process_noise_friction!r}")
+                f"tuning process_noise_friction must be non-negative, was {self.process_noise_friction!r}",
+                field="process_noise_friction", value=self.process_noise_friction)
         if self.target_spread_final > self.target_spread_initial:
             raise ValveModelError(
                 f"tuning target_spread_final must not exceed target_spread_initial "
-                f"({self.target_spread_initial!r}), was {self.target_spread_final!r}")
+                f"({self.target_spread_initial!r}), was {self.target_spread_final!r}",
+                field="target_spread_final", value=self.target_spread_final)
         if N_STATE + self.sigma_lambda <= 0:
             raise ValveModelError(
                 f"tuning sigma points need alpha^2 (n + kappa) > 0, were alpha={self.sigma_alpha!r}, "
-                f"kappa={self.sigma_kappa!r}")
+                f"kappa={self.sigma_kappa!r}", field="sigma_alpha", value=self.sigma_alpha)
 
     def resolve(self, params: "ValveParams") -> "FilterTuning":
         """This tuning with every ``None`` replaced by its value derived from ``params`` (cached)."""
