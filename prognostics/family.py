@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from prognostics.simulate import Scenario
-from prognostics.valve import ValveParams
+from prognostics.valve import ValveParams, steady_speed_at
 
 # The supported envelope (docs/envelope.md); every range is inclusive.
 INERTIA_RANGE = (0.005, 0.1)  # kg m^2, log-uniform
@@ -63,7 +63,7 @@ def _draw_physics(rng: np.random.Generator) -> tuple[float, float, float, float,
         r = rng.uniform(*RESISTANCE_RANGE)
         b = rng.uniform(*FRICTION_RANGE)
         vu = float(rng.choice(SUPPLY_VOLTAGES))
-        speed = vu * k / (k * k + b * r)
+        speed = steady_speed_at(b, k, r, vu)
         if NOMINAL_SPEED_RANGE[0] <= speed <= NOMINAL_SPEED_RANGE[1]:
             return inertia, k, r, b, vu
     raise RuntimeError("no valve type inside the envelope after 10,000 draws")  # pragma: no cover
@@ -74,7 +74,7 @@ def draw_valve_type(rng: np.random.Generator, name: str) -> ValveType:
     from prognostics.rul import quasi_steady_life_integral
 
     inertia, k, r, b, vu = _draw_physics(rng)
-    nominal = vu * k / (k * k + b * r)
+    nominal = steady_speed_at(b, k, r, vu)
     eol_share = rng.uniform(*EOL_SPEED_SHARE_RANGE)
     params = ValveParams(
         inertia=inertia, motor_constant=k, resistance=r, friction=b, supply_voltage=vu,

@@ -32,7 +32,16 @@ from numba import njit
 
 from prognostics.surrogate import SurrogateFit, simulate_to_eol
 from prognostics.usage import FractionEstimate
-from prognostics.valve import FASTMATH, FULL_STROKE_RAD, ValveParams
+from prognostics.valve import (
+    FASTMATH,
+    FULL_STROKE_RAD,
+    M_MOTOR_CONSTANT,
+    M_RESISTANCE,
+    M_SUPPLY_VOLTAGE,
+    ValveParams,
+    eq26_life,
+    steady_speed_at,
+)
 
 N_DRAWS = 1000
 DRAW_SEED = 20150101
@@ -258,9 +267,9 @@ def _rul_draws(mean_b, mean_log_w, chol, z, u, f_p, f_q, coef, domain, use_surro
                b_eol, slope, cap, nodes, weights, levels, stats):
     """The draw loop of ``rul_distribution``; fills stats (2, 1 + len(levels)) for RUL_100% and
     RUL, returns (in-domain count, unbounded count, speed mean, speed std)."""
-    k = model[1]
-    r = model[2]
-    vu = model[4]
+    k = model[M_MOTOR_CONSTANT]
+    r = model[M_RESISTANCE]
+    vu = model[M_SUPPLY_VOLTAGE]
     m = z.shape[0]
     rul100 = np.empty(m)
     rul = np.empty(m)
@@ -275,7 +284,7 @@ def _rul_draws(mean_b, mean_log_w, chol, z, u, f_p, f_q, coef, domain, use_surro
             x = 0.0
         else:
             if use_surrogate and domain[0] <= b <= domain[1] and domain[2] <= w <= domain[3]:
-                x = (coef[0] + coef[1] * b + coef[2] * b * b) / w  # eq. 26
+                x = eq26_life(coef[0], coef[1], coef[2], b, w)
                 inside += 1
             else:  # Algorithm 1 directly: never extrapolate the fit
                 x = simulate_to_eol(b, w, model, omega_min, cap)
@@ -291,7 +300,7 @@ def _rul_draws(mean_b, mean_log_w, chol, z, u, f_p, f_q, coef, domain, use_surro
         rul[i] = y
         if y >= cap:
             unbounded += 1
-        speed = vu * k / (k * k + max(b, 1e-12) * r)
+        speed = steady_speed_at(max(b, 1e-12), k, r, vu)
         s1 += speed
         s2 += speed * speed
     _summary(rul100, levels, stats[0])

@@ -14,11 +14,13 @@ from prognostics.errors import ValveModelError
 from prognostics.valve import (
     DEG_PER_RAD,
     FULL_STROKE_RAD,
+    M_DEADBAND,
     M_MOTOR_CONSTANT,
     M_SUPPLY_VOLTAGE,
     ValveParams,
     full_transition,
     setpoint_to_command_ma,
+    steady_speed_at,
     substeps_for,
 )
 
@@ -102,7 +104,7 @@ def _simulate_kernel(model, b0, r0, w_b, w_r, fraction, dt, n_sub, omega_min, mo
     n = theta_out.shape[0]
     k_const = model[M_MOTOR_CONSTANT]
     vu = model[M_SUPPLY_VOLTAGE]
-    db = model[5]
+    db = model[M_DEADBAND]
     theta = targets[0]
     omega = 0.0
     b = b0
@@ -123,7 +125,7 @@ def _simulate_kernel(model, b0, r0, w_b, w_r, fraction, dt, n_sub, omega_min, mo
         b_out[i] = b
         r_out[i] = r
         thd_out[i] = theta_d
-        if eol_idx < 0 and vu * k_const / (k_const * k_const + b * r) < omega_min:
+        if eol_idx < 0 and steady_speed_at(b, k_const, r, vu) < omega_min:
             eol_idx = i
             if stop_at_eol:
                 return i + 1, eol_idx

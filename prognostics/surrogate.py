@@ -13,7 +13,16 @@ import numpy as np
 from numba import njit
 
 from prognostics.errors import ValveModelError
-from prognostics.valve import M_MOTOR_CONSTANT, M_RESISTANCE, M_SUPPLY_VOLTAGE, ValveParams, _segment
+from prognostics.valve import (
+    M_INERTIA,
+    M_MOTOR_CONSTANT,
+    M_RESISTANCE,
+    M_SUPPLY_VOLTAGE,
+    ValveParams,
+    _segment,
+    eol_friction_at,
+    steady_speed_at,
+)
 
 # Relative growth of b allowed per integration step of Algorithm 1.
 MAX_DAMAGE_STEP = 2e-4
@@ -32,8 +41,8 @@ def simulate_to_eol(b0, w, model, omega_min, max_time_s):
     k = model[M_MOTOR_CONSTANT]
     r = model[M_RESISTANCE]
     vu = model[M_SUPPLY_VOLTAGE]
-    inertia = model[0]
-    b_eol = (vu * k / omega_min - k * k) / r
+    inertia = model[M_INERTIA]
+    b_eol = eol_friction_at(k, r, vu, omega_min)
     if b0 >= b_eol:
         return 0.0
     if w <= 0.0:
@@ -44,7 +53,7 @@ def simulate_to_eol(b0, w, model, omega_min, max_time_s):
     t = 0.0
     while t < max_time_s:
         c = b + k * k / r
-        w_inf = k * vu / (r * c)
+        w_inf = steady_speed_at(b, k, r, vu)
         tau = inertia / c
         h = MAX_DAMAGE_STEP / (w * w_inf * w_inf)
         _, omega_new, int_w2 = _segment(0.0, omega, w_inf, tau, h)

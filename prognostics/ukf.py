@@ -325,7 +325,7 @@ def unscented_update(x, p, q, sig_f, z_deg, r_var, wm, wc, pxz):
             for i in range(m):
                 s += wc[i] * sig_f[i, a] * sig_f[i, b]
             p[a, b] = s
-    c = 180.0 / math.pi
+    c = DEG_PER_RAD
     s_zz = c * c * p[0, 0] + r_var
     for a in range(n):
         pxz[a] = c * p[0, a]
@@ -367,7 +367,7 @@ def ukf_step(x, p, q, theta_d, z_deg, r_var, dt, n_sub, model, lam, wm, wc, sig,
 @njit(cache=True, fastmath=FASTMATH, inline="always")
 def _reacquire(x, p, z_deg, r_var, omega0_var):
     """Position from the measurement, speed at rest, both uncorrelated with the damage."""
-    x[0] = z_deg * math.pi / 180.0
+    x[0] = z_deg / DEG_PER_RAD
     x[1] = 0.0
     for j in range(2, N_STATE):
         p[0, j] = 0.0
@@ -376,7 +376,7 @@ def _reacquire(x, p, z_deg, r_var, omega0_var):
         p[j, 1] = 0.0
     p[0, 1] = 0.0
     p[1, 0] = 0.0
-    p[0, 0] = r_var * (math.pi / 180.0) ** 2
+    p[0, 0] = r_var / (DEG_PER_RAD * DEG_PER_RAD)
     p[1, 1] = omega0_var
 
 

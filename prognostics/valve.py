@@ -91,14 +91,12 @@ class ValveParams:
 
     @property
     def nominal_steady_speed(self) -> float:
-        k = self.motor_constant
-        return self.supply_voltage * k / (k * k + self.friction * self.resistance)
+        return steady_speed_at(self.friction, self.motor_constant, self.resistance, self.supply_voltage)
 
     @property
     def eol_friction(self) -> float:
         """Lumped friction (at nominal resistance) at which eq. 19 trips, N m s/rad."""
-        k = self.motor_constant
-        return (self.supply_voltage * k / self.min_steady_speed - k * k) / self.resistance
+        return eol_friction_at(self.motor_constant, self.resistance, self.supply_voltage, self.min_steady_speed)
 
     @property
     def max_stroke_time_s(self) -> float:
@@ -137,6 +135,24 @@ def setpoint_to_command_ma(setpoint_rad: np.ndarray | float):
 
 
 # -- compiled kernels ----------------------------------------------------------------------------
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def steady_speed_at(b, k, r, vu):
+    """Steady-state speed at full voltage, rad/s (eq. 18)."""
+    return vu * k / (k * k + b * r)
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def eol_friction_at(k, r, vu, omega_min):
+    """Friction at which eq. 19 trips: eq. 18 solved for b at omega_ss = omega_min."""
+    return (vu * k / omega_min - k * k) / r
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def eq26_life(p0, p1, p2, b, w):
+    """RUL at full motion from the surrogate's coefficients (eq. 26), s."""
+    return (p0 + p1 * b + p2 * b * b) / w
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
