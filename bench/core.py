@@ -26,6 +26,7 @@ class _Reference:
 
     def __init__(self, tel: Telemetry, params: ValveParams, tuning: FilterTuning):
         self.args = (tel, params, tuning)
+        tuning = tuning.resolve(params)  # the defaults derived from the valve model
         model = params.model_vector()
         dt = float(tel.t_s[1] - tel.t_s[0])
         n_sub = substeps_for(dt, tuning.max_substep_s)
@@ -42,7 +43,7 @@ class _Reference:
                                      kappa=tuning.sigma_kappa)
         ukf = self.ukf = UnscentedKalmanFilter(dim_x=N_STATE, dim_z=1, dt=dt, fx=fx,
                                                hx=lambda x: np.array([x[0] * DEG_PER_RAD]), points=pts)
-        fs = initial_filter_state(params.friction, tuning)
+        fs = initial_filter_state(params, tuning)
         ukf.x, ukf.P = fs.mean.copy(), fs.cov.copy()
         ukf.x[0] = np.radians(tel.position_deg[0])
         ukf.R = np.array([[params.position_noise**2]])
