@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from prognostics.simulate import Scenario
+from prognostics.rul import wear_rate_for_life
+from prognostics.simulate import Scenario, wear_rates
 from prognostics.valve import ValveParams, steady_speed_at
 
 # The supported envelope (docs/envelope.md); every range is inclusive.
@@ -71,8 +72,6 @@ def _draw_physics(rng: np.random.Generator) -> tuple[float, float, float, float,
 
 def draw_valve_type(rng: np.random.Generator, name: str) -> ValveType:
     """Draw one valve type and its life; wear rates are set so that EOL comes after 1-4 usage hours."""
-    from prognostics.rul import quasi_steady_life_integral
-
     inertia, k, r, b, vu = _draw_physics(rng)
     nominal = steady_speed_at(b, k, r, vu)
     eol_share = rng.uniform(*EOL_SPEED_SHARE_RANGE)
@@ -85,12 +84,9 @@ def draw_valve_type(rng: np.random.Generator, name: str) -> ValveType:
     mode = str(rng.choice(WEAR_MODES))
     share = {"friction": 1.0, "resistance": 0.0}.get(mode, float(rng.uniform(0.2, 0.8)))
     sample_period = float(rng.choice(SAMPLE_PERIODS_S, p=SAMPLE_PERIOD_WEIGHTS))
-    # lumped rate for that much motion at steady speed (eq. 26's quasi-steady form); resistance
-    # wear enters the lumped rate as w_R b^2 / K^2 (see rul.py)
-    w_lumped = float(quasi_steady_life_integral(params, np.array([b]))[0]) / (fraction * life_usage_s)
-    scenario = Scenario(name, friction_wear_rate=share * w_lumped,
-                        resistance_wear_rate=(1.0 - share) * w_lumped * k * k / (b * b),
-                        moving_fraction=fraction, sample_period_s=sample_period,
+    # the lumped rate for that much motion at steady speed
+    w_b, w_r = wear_rates(params, wear_rate_for_life(params, fraction * life_usage_s), share)
+    scenario = Scenario(name, friction_wear_rate=w_b, resistance_wear_rate=w_r, moving_fraction=fraction, sample_period_s=sample_period,
                         max_substep_s=min(0.01, sample_period), max_duration_s=8 * LIFE_USAGE_S_RANGE[1])
     return ValveType(name=name, params=params, scenario=scenario, wear_mode=mode, friction_share=share,
                      target_life_usage_s=life_usage_s)

@@ -126,6 +126,12 @@ def trend_life_integral(params: ValveParams, b: np.ndarray, w: np.ndarray, slope
                        params.eol_friction, _GL_NODES, _GL_WEIGHTS)
 
 
+def wear_rate_for_life(params: ValveParams, life_motion_s: float) -> float:
+    """Lumped wear rate that takes a new valve to EOL in ``life_motion_s`` of continuous
+    full-speed motion (eq. 26's quasi-steady form), s/rad^2."""
+    return float(quasi_steady_life_integral(params, np.array([params.friction]))[0] / life_motion_s)
+
+
 @dataclass(frozen=True, slots=True)
 class WearTrend:
     """Sufficient statistics of the filter's (b, w_b) history after convergence."""
@@ -138,16 +144,19 @@ class WearTrend:
     sum_ww: float = 0.0
     pending_s: float = 0.0  # usage time since the last recorded point
 
+    def _moments(self) -> tuple[float, float, float, float, float]:
+        """(mean b, mean w, var b, var w, cov b w) of the recorded points (n > 0)."""
+        mb = self.sum_b / self.n
+        mw = self.sum_w / self.n
+        return (mb, mw, self.sum_bb / self.n - mb * mb, self.sum_ww / self.n - mw * mw,
+                self.sum_bw / self.n - mb * mw)
+
     def slope(self, params: ValveParams, min_span: float) -> float:
         """d w_b / d b by least squares; 0 until the friction estimates span ``min_span`` of the
         way from new to EOL (its uncertainty is ``slope_var``, which the predictor draws in)."""
         if self.n < 20:
             return 0.0
-        mb = self.sum_b / self.n
-        mw = self.sum_w / self.n
-        var_b = self.sum_bb / self.n - mb * mb
-        var_w = self.sum_ww / self.n - mw * mw
-        cov = self.sum_bw / self.n - mb * mw
+        _, _, var_b, var_w, cov = self._moments()
         if var_b <= 0 or var_w <= 0:
             return 0.0
         span = math.sqrt(12.0 * var_b)  # the range of a uniformly covered interval
@@ -159,8 +168,7 @@ class WearTrend:
         """The trend line's wear rate at friction ``b`` (None until 30 points)."""
         if self.n < 30:
             return None
-        mb = self.sum_b / self.n
-        mw = self.sum_w / self.n
+        mb, mw, _, _, _ = self._moments()
         return mw + slope * (b - mb)
 
     def slope_var(self, residual_var: float, independent: float) -> float | None:
@@ -168,8 +176,7 @@ class WearTrend:
         w_b scatters by ``residual_var`` about the line (None until 30 points)."""
         if self.n < 30:
             return None
-        mb = self.sum_b / self.n
-        var_b = self.sum_bb / self.n - mb * mb
+        var_b = self._moments()[2]
         if var_b <= 0:
             return None
         return residual_var / (independent * var_b)
@@ -178,11 +185,7 @@ class WearTrend:
         """Variance of the w_b estimates about the trend line (None until 30 points)."""
         if self.n < 30:
             return None
-        mb = self.sum_b / self.n
-        mw = self.sum_w / self.n
-        var_b = self.sum_bb / self.n - mb * mb
-        var_w = self.sum_ww / self.n - mw * mw
-        cov = self.sum_bw / self.n - mb * mw
+        _, _, var_b, var_w, cov = self._moments()
         return max(var_w - 2.0 * slope * cov + slope * slope * var_b, 0.0)
 
     def add(self, b: np.ndarray, w: np.ndarray, pending_s: float) -> "WearTrend":

@@ -234,22 +234,20 @@ def paper_scenarios(params: ValveParams | None = None) -> dict[str, Scenario]:
     Wear rates are scaled so that the true end of life falls near 10,000 s of motion on any
     valve model: the lumped wear rate needed for that follows from eq. 26's quasi-steady form.
     """
+    from prognostics.rul import wear_rate_for_life
+
     params = params or ValveParams()
-    k = params.motor_constant
-    b0 = params.friction
-    w_lumped = _lumped_rate_for_life(params, 10_000.0)
-    # resistance wear maps to the lumped rate w_R * b^2 / K^2 (see rul.py)
-    w_r_equiv = w_lumped * k * k / (b0 * b0)
+    w_lumped = wear_rate_for_life(params, 10_000.0)
     return {
-        "friction": Scenario("friction", w_lumped, 0.0, 1.0),
-        "resistance": Scenario("resistance", 0.0, w_r_equiv, 1.0),
-        "combined75": Scenario("combined75", 0.5 * w_lumped, 0.5 * w_r_equiv, 0.75),
-        "combined50": Scenario("combined50", 0.5 * w_lumped, 0.5 * w_r_equiv, 0.5),
+        "friction": Scenario("friction", *wear_rates(params, w_lumped, 1.0), 1.0),
+        "resistance": Scenario("resistance", *wear_rates(params, w_lumped, 0.0), 1.0),
+        "combined75": Scenario("combined75", *wear_rates(params, w_lumped, 0.5), 0.75),
+        "combined50": Scenario("combined50", *wear_rates(params, w_lumped, 0.5), 0.5),
     }
 
 
-def _lumped_rate_for_life(params: ValveParams, life_s: float) -> float:
-    """Lumped wear rate giving ``life_s`` of continuous full-speed motion from new to EOL."""
-    from prognostics.rul import quasi_steady_life_integral
-
-    return float(quasi_steady_life_integral(params, np.array([params.friction]))[0] / life_s)
+def wear_rates(params: ValveParams, lumped_rate: float, friction_share: float) -> tuple[float, float]:
+    """(w_b, w_R) whose lumped rate is ``lumped_rate`` when new, ``friction_share`` of it from
+    friction wear: resistance wear maps to the lumped rate w_R b^2 / K^2 (see rul.py)."""
+    k, b0 = params.motor_constant, params.friction
+    return friction_share * lumped_rate, (1.0 - friction_share) * lumped_rate * k * k / (b0 * b0)

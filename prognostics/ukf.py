@@ -18,6 +18,7 @@ import numpy as np
 from numba import njit
 
 from prognostics.errors import ValveModelError
+from prognostics.rul import wear_rate_for_life
 from prognostics.valve import DEG_PER_RAD, FASTMATH, ValveParams, lumped_transition
 
 N_STATE = 4
@@ -107,6 +108,8 @@ class FilterTuning:
 
     def resolve(self, params: "ValveParams") -> "FilterTuning":
         """This tuning with every ``None`` replaced by its value derived from ``params`` (cached)."""
+        if self.initial_wear_rate is not None and self.process_noise_speed is not None:
+            return self
         return _resolved(self, params)
 
     @property
@@ -148,10 +151,7 @@ _DERIVED = ("initial_wear_rate", "process_noise_speed")
 def _resolved(tuning: FilterTuning, params: ValveParams) -> FilterTuning:
     values = {}
     if tuning.initial_wear_rate is None:
-        from prognostics.rul import quasi_steady_life_integral
-
-        life = float(quasi_steady_life_integral(params, np.array([params.friction]))[0])
-        values["initial_wear_rate"] = life / PRIOR_LIFE_MOTION_S
+        values["initial_wear_rate"] = wear_rate_for_life(params, PRIOR_LIFE_MOTION_S)
     if tuning.process_noise_speed is None:
         values["process_noise_speed"] = SPEED_NOISE_REL * params.nominal_steady_speed**2
     return replace(tuning, **values) if values else tuning

@@ -60,14 +60,13 @@ class FractionEstimate:
 
 def update_usage(state: UsageState, dt_usage_s: np.ndarray, moving_s: np.ndarray, block_s: float) -> UsageState:
     """Add samples: ``dt_usage_s`` (n,) usage seconds ending at each sample, ``moving_s`` (n,)
-    the seconds of it spent moving (a bool array counts each sample whole or not at all).
+    the seconds of it spent moving.
 
     Blocks close when their usage time reaches ``block_s``; a sample's time goes to the block
     it ends in (blocks are a statistic, not an exact partition).
     """
     dt = np.asarray(dt_usage_s, dtype=np.float64)
-    moving_s = np.asarray(moving_s)
-    mv = np.where(moving_s, dt, 0.0) if moving_s.dtype == bool else np.asarray(moving_s, dtype=np.float64)
+    mv = np.asarray(moving_s, dtype=np.float64)
     usage = state.usage_s + float(dt.sum())
     moving_s = state.moving_s + float(mv.sum())
     cum_u = state.block_usage_s + np.cumsum(dt)

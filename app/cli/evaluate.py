@@ -31,6 +31,11 @@ def _fmt(v, spec: str = ".3f") -> str:
     return "-" if v is None else format(v, spec)
 
 
+def _share_of_life(v) -> str:
+    """A convergence time as a share of life; None is a valve that never converged."""
+    return "never" if v is None else format(v, ".0%")
+
+
 def cmd_family(args: argparse.Namespace, console: Console) -> int:
     from prognostics.evaluation import evaluate_family
 
@@ -62,7 +67,7 @@ def cmd_family(args: argparse.Namespace, console: Console) -> int:
                       f"{_fmt(r['in_alpha'])} [{_fmt(p['in_alpha'])}]",
                       f"{_fmt(r['coverage90'])} [{_fmt(p['coverage90'])}]", _fmt(r["rel_width90"]),
                       f"{_fmt(r['steadiness90'])} [{_fmt(p['steadiness90'])}]",
-                      _fmt(r["convergence_fraction"], ".0%") if r["convergence_fraction"] is not None else "never",
+                      _share_of_life(r["convergence_fraction"]),
                       _fmt(r["converged_in_alpha"]))
     for label in ("worst", "median"):
         agg = summary[label]
@@ -70,8 +75,7 @@ def cmd_family(args: argparse.Namespace, console: Console) -> int:
                       f"{_fmt(agg.get('coverage90'))} [{_fmt(agg['paper'].get('coverage90'))}]",
                       _fmt(agg.get("rel_width90")),
                       f"{_fmt(agg.get('steadiness90'))} [{_fmt(agg['paper'].get('steadiness90'))}]",
-                      _fmt(agg.get("convergence_fraction"), ".0%") if agg.get("convergence_fraction") is not None
-                      else "never", _fmt(agg.get("converged_in_alpha")))
+                      _share_of_life(agg.get("convergence_fraction")), _fmt(agg.get("converged_in_alpha")))
     # the family table is wide: never squeeze it below a readable width (a narrow terminal wraps)
     Console(width=max(shutil.get_terminal_size().columns, 150)).print(table)
     return 0

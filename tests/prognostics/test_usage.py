@@ -12,7 +12,7 @@ def test_fraction_and_blocks_match_direct_computation():
     rng = np.random.default_rng(1)
     dt = np.full(20_000, 0.1)
     moving = rng.uniform(size=dt.size) < 0.7
-    st_ = update_usage(UsageState(), dt, moving, block_s=100.0)
+    st_ = update_usage(UsageState(), dt, np.where(moving, dt, 0.0), block_s=100.0)
     assert st_.usage_s == pytest.approx(2000.0)
     assert st_.moving_s == pytest.approx(0.1 * moving.sum())
     per_block = moving.reshape(20, 1000).mean(axis=1)
@@ -27,10 +27,11 @@ def test_update_in_pieces_equals_one_update(cuts, seed):
     rng = np.random.default_rng(seed)
     dt = rng.choice([0.0, 0.1, 0.1, 0.1, 0.25], size=5000)
     moving = rng.uniform(size=dt.size) < 0.4
-    whole = update_usage(UsageState(), dt, moving, block_s=60.0)
+    moving_s = np.where(moving, dt, 0.0)
+    whole = update_usage(UsageState(), dt, moving_s, block_s=60.0)
     piecewise = UsageState()
     for a, b in zip([0, *sorted(set(cuts))], [*sorted(set(cuts)), 5000]):
-        piecewise = update_usage(piecewise, dt[a:b], moving[a:b], block_s=60.0)
+        piecewise = update_usage(piecewise, dt[a:b], moving_s[a:b], block_s=60.0)
     for field in ("usage_s", "moving_s", "block_usage_s", "block_moving_s", "block_mean", "block_m2"):
         assert getattr(piecewise, field) == pytest.approx(getattr(whole, field), rel=1e-9, abs=1e-9)
     assert piecewise.blocks == whole.blocks
@@ -38,8 +39,8 @@ def test_update_in_pieces_equals_one_update(cuts, seed):
 
 def test_posterior_narrows_with_usage_and_brackets_the_estimate():
     rng = np.random.default_rng(2)
-    short = update_usage(UsageState(), np.full(600, 0.1), rng.uniform(size=600) < 0.5, 600.0)
-    long = update_usage(UsageState(), np.full(200_000, 0.1), rng.uniform(size=200_000) < 0.5, 600.0)
+    short = update_usage(UsageState(), np.full(600, 0.1), 0.1 * (rng.uniform(size=600) < 0.5), 600.0)
+    long = update_usage(UsageState(), np.full(200_000, 0.1), 0.1 * (rng.uniform(size=200_000) < 0.5), 600.0)
     fs, fl = moving_fraction(short, 600.0), moving_fraction(long, 600.0)
     for f in (fs, fl):
         assert f.p05 < f.mean < f.p95
@@ -50,5 +51,5 @@ def test_posterior_narrows_with_usage_and_brackets_the_estimate():
 
 
 def test_state_round_trips_through_a_dict():
-    s = update_usage(UsageState(), np.full(7000, 0.1), np.arange(7000) % 3 == 0, 60.0)
+    s = update_usage(UsageState(), np.full(7000, 0.1), 0.1 * (np.arange(7000) % 3 == 0), 60.0)
     assert UsageState.from_dict(s.to_dict()) == s
