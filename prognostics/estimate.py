@@ -324,7 +324,6 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
     ``use_trend=False`` gives the paper's prediction: the filter's latest w_b and covariance,
     constant wear rate (eq. 26).
     """
-    tuning = tuning.resolve(params)
     fs = estimate.filter
     fraction = moving_fraction(estimate.usage, tuning.moving_block_s)
     slope = estimate.trend.slope(params, tuning.trend_min_span) if use_trend else 0.0

@@ -61,7 +61,7 @@ def _score(trace: PredictionTrace, rul_true: np.ndarray, eol_true: float) -> dic
     conv = metrics.convergence_time(trace.usage_s[upto], ok[upto])
     steady = metrics.steadiness(trace.usage_s, trace.rul_mean, rul_true)[mask[1:] & mask[:-1]]
     flagged = trace.converged & upto
-    flagged_at = trace.usage_s[np.flatnonzero(trace.converged)[0]] if trace.converged.any() else float("inf")
+    flagged_at = float(trace.usage_s[np.flatnonzero(trace.converged)[0]]) if trace.converged.any() else float("inf")
     return {
         "steadiness90": float(np.percentile(steady, 90)) if steady.size else float("nan"),
         "convergence_fraction": conv / eol_true,

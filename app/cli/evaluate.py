@@ -16,8 +16,6 @@ from rich.table import Table
 
 
 def _jsonable(obj):
-    if hasattr(obj, "item") and not isinstance(obj, (list, dict)):  # numpy scalars
-        obj = obj.item()
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     if isinstance(obj, dict):
@@ -31,6 +29,12 @@ def _fmt(v, spec: str = ".3f") -> str:
     return "-" if v is None else format(v, spec)
 
 
+def _progress(console: Console, *, transient: bool) -> Progress:
+    """The bar long evaluations show on stderr (cleared when the output is JSON)."""
+    return Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
+                    TimeRemainingColumn(), console=console, transient=transient)
+
+
 def _share_of_life(v) -> str:
     """A convergence time as a share of life; None is a valve that never converged."""
     return "never" if v is None else format(v, ".0%")
@@ -42,8 +46,7 @@ def cmd_family(args: argparse.Namespace, console: Console) -> int:
     plot = None
     if args.plots:
         from app.cli.plots import plot_scenario as plot
-    with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
-                  TimeRemainingColumn(), console=console, transient=args.json) as progress:
+    with _progress(console, transient=args.json) as progress:
         task = progress.add_task(f"family {args.seed}: {args.family} valve types", total=float(args.family))
         fam = evaluate_family(args.family, args.seed,
                               progress=lambda i, f: progress.update(task, completed=i + f))
@@ -98,8 +101,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.family:
         return cmd_family(args, console)
     params = paper_nominal_params() if args.valve == "paper" else ValveParams()
-    with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
-                  TimeRemainingColumn(), console=console, transient=args.json) as progress:
+    with _progress(console, transient=args.json) as progress:
         tasks = {name: progress.add_task(f"scenario {name}", total=1.0) for name in names}
         ev = evaluate(params, seed=args.seed, names=names,
                       progress=lambda name, f: progress.update(tasks[name], completed=f))

@@ -13,7 +13,9 @@ from prognostics import FilterTuning, SurrogateFit, ValveParams
 
 @lru_cache(maxsize=4096)
 def _params(model_id: str, version: int, params_json: bytes, tuning_json: bytes) -> tuple[ValveParams, FilterTuning]:
-    return ValveParams(**orjson.loads(params_json)), FilterTuning(**orjson.loads(tuning_json))
+    params = ValveParams(**orjson.loads(params_json))
+    # settings the model leaves to the library are derived once here, not on every batch
+    return params, FilterTuning(**orjson.loads(tuning_json)).resolve(params)
 
 
 def physics(model_id: str, version: int, params: dict[str, Any],
