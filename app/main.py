@@ -48,9 +48,11 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
         await app.state.events.start()
         worker = None
         if start_worker:
+            from app.services.retention import RetentionPolicy
             from app.worker import WorkerThread
 
-            worker = WorkerThread(db, poll_s=settings.worker_poll_s, lease_s=settings.job_lease_s)
+            worker = WorkerThread(db, poll_s=settings.worker_poll_s, lease_s=settings.job_lease_s,
+                                  retention=RetentionPolicy.from_settings(settings))
             worker.start()
         try:
             yield

@@ -88,6 +88,13 @@ class Settings(BaseSettings):
     # a job claimed longer ago than this without finishing is considered abandoned and re-claimed
     job_lease_s: float = Field(1800.0, gt=0)
 
+    # raw telemetry retention: batches received longer ago than this many days are replaced by
+    # per-minute rollups (unset: raw samples are kept forever)
+    raw_retention_days: float | None = Field(None, gt=0)
+    # how often the worker prunes, and how many raw batches one pruning transaction deletes
+    prune_interval_s: float = Field(3600.0, gt=0)
+    prune_max_batches: int = Field(1000, ge=1)
+
     sqlite_busy_timeout_ms: int = Field(30_000, ge=0)
     # SQLite: the server checkpoints the write-ahead log from a background thread this often
     # instead of inside the commit that fills it (a ~25 ms pause in that request); 0 leaves

@@ -1,4 +1,4 @@
-"""The ``valve-health`` command line: one module per subcommand (serve, worker, migrate, demo,
+"""The ``valve-health`` command line: one module per subcommand (serve, worker, migrate, prune, demo,
 evaluate), each with a ``register(subparsers)``."""
 
 from __future__ import annotations
@@ -6,13 +6,13 @@ from __future__ import annotations
 import argparse
 import logging
 
-from app.cli import demo, evaluate, migrate, serve, worker
+from app.cli import demo, evaluate, migrate, prune, serve, worker
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="valve-health", description="Prognostics service for rotary valve actuators.")
     sub = parser.add_subparsers(dest="command", required=True)
-    for command in (serve, worker, migrate, demo, evaluate):
+    for command in (serve, worker, migrate, prune, demo, evaluate):
         command.register(sub)
     return parser
 

@@ -1,4 +1,4 @@
-"""``valve-health worker``: the surrogate refit worker as its own process."""
+"""``valve-health worker``: the surrogate refit worker (and raw telemetry pruning) as its own process."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ from app.settings import get_settings
 
 def cmd_worker(args: argparse.Namespace) -> int:
     from app.db.engine import Database
+    from app.services.retention import RetentionPolicy
     from app.worker import run_forever
 
     settings = get_settings()
@@ -20,7 +21,7 @@ def cmd_worker(args: argparse.Namespace) -> int:
         signal.signal(sig, lambda *_: stop.set())
     try:
         run_forever(db, stop=stop, poll_s=args.poll_s or settings.worker_poll_s,
-                    lease_s=settings.job_lease_s)
+                    lease_s=settings.job_lease_s, retention=RetentionPolicy.from_settings(settings))
     finally:
         db.dispose()
     return 0

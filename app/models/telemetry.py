@@ -1,4 +1,5 @@
-"""Accepted telemetry batches (samples packed as float64 bytes) and prognosis snapshots."""
+"""Accepted telemetry batches (samples packed as float64 bytes), the per-minute rollups kept
+when raw batches are pruned, and prognosis snapshots."""
 
 from __future__ import annotations
 
@@ -34,6 +35,28 @@ class TelemetryBatch(Base):
     position_deg: Mapped[bytes] = mapped_column(LargeBinary, nullable=False)
     model_version: Mapped[int] = mapped_column(Integer, nullable=False)
     received_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow, nullable=False)
+
+
+class TelemetryRollup(Base):
+    """One minute of a valve's telemetry whose raw batches were pruned
+    (``prognostics.minute_rollup``); ``minute_t`` is the minute's start on the telemetry clock."""
+
+    __tablename__ = "telemetry_rollups"
+    __table_args__ = (UniqueConstraint("valve_id", "minute_t"),)
+
+    id: Mapped[int] = mapped_column(BigId, primary_key=True, autoincrement=True)
+    valve_id: Mapped[str] = mapped_column(
+        String(64), ForeignKey("valves.valve_id", ondelete="CASCADE"), nullable=False
+    )
+    minute_t: Mapped[float] = mapped_column(Float, nullable=False)
+    n: Mapped[int] = mapped_column(Integer, nullable=False)
+    position_min_deg: Mapped[float] = mapped_column(Float, nullable=False)
+    position_max_deg: Mapped[float] = mapped_column(Float, nullable=False)
+    position_mean_deg: Mapped[float] = mapped_column(Float, nullable=False)
+    command_changes: Mapped[int] = mapped_column(Integer, nullable=False)
+    moving_s: Mapped[float] = mapped_column(Float, nullable=False)
+    # the model version whose deadband and gap defined moving_s
+    model_version: Mapped[int] = mapped_column(Integer, nullable=False)
 
 
 class PrognosisSnapshot(Base):

@@ -1,7 +1,9 @@
-"""The storage form of sample columns (packed float64) and the recent raw samples of a valve,
-decoded from its telemetry batches."""
+"""The storage form of sample columns (packed float64) and a valve's raw samples decoded from its
+telemetry batches (the recent ones, or those of given batches)."""
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 from sqlalchemy import select
@@ -28,9 +30,23 @@ def recent(session: Session, valve_id: str, *, since_t: float) -> tuple[np.ndarr
         .where(TelemetryBatch.valve_id == valve_id, TelemetryBatch.t1 >= since_t)
         .order_by(TelemetryBatch.t0)
     ).all()
+    t, command, position = _decode(rows)
+    keep = t >= since_t
+    return t[keep], command[keep], position[keep]
+
+
+def of_batches(session: Session, ids: Sequence[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t_s, command_ma, position_deg) of the batches ``ids``, in time order."""
+    rows = session.execute(
+        select(TelemetryBatch.t_s, TelemetryBatch.command_ma, TelemetryBatch.position_deg)
+        .where(TelemetryBatch.id.in_(list(ids))).order_by(TelemetryBatch.t0)
+    ).all()
+    return _decode(rows)
+
+
+def _decode(rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     if not rows:
         empty = np.empty(0)
         return empty, empty, empty
     t, command, position = (np.concatenate([unpack(r[i]) for r in rows]) for i in range(3))
-    keep = t >= since_t
-    return t[keep], command[keep], position[keep]
+    return t, command, position

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 from typing import Any
 
-from sqlalchemy import bindparam, insert, select
+from sqlalchemy import bindparam, delete, insert, select
 from sqlalchemy.orm import Session
 
 from app.db.driver_statement import driver_statement
@@ -51,3 +51,13 @@ def snapshots(session: Session, valve_id: str, *, since: float | None,
     return list(session.scalars(stmt.order_by(PrognosisSnapshot.last_t).limit(limit)))
 
 
+def oldest_batches(session: Session, valve_id: str, *, limit: int) -> list[Any]:
+    """(id, t0, t1, received_at) of a valve's ``limit`` earliest batches, in time order."""
+    b = TelemetryBatch.__table__.c
+    return list(session.execute(select(b.id, b.t0, b.t1, b.received_at).where(b.valve_id == valve_id)
+                                .order_by(b.t0).limit(limit)))
+
+
+def delete_batches(session: Session, valve_id: str, ids: Sequence[int]) -> None:
+    b = TelemetryBatch.__table__.c
+    session.execute(delete(TelemetryBatch).where(b.valve_id == valve_id, b.id.in_(list(ids))))

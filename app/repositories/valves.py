@@ -38,6 +38,14 @@ def latest_prognosis(session: Session, valve_id: str) -> tuple[bool, dict[str, A
     return (True, rows[0].prognosis) if rows else (False, None)
 
 
+def ids_after(session: Session, after: str | None, *, limit: int) -> list[str]:
+    """The next ``limit`` valve ids after ``after`` (all from the start when None), in id order."""
+    stmt = select(Valve.valve_id).order_by(Valve.valve_id).limit(limit)
+    if after is not None:
+        stmt = stmt.where(Valve.valve_id > after)
+    return list(session.scalars(stmt))
+
+
 def lock(session: Session, valve_ids: Iterable[str]) -> dict[str, Valve]:
     """Load and row-lock valves (in id order, so concurrent requests cannot deadlock)."""
     ids = sorted(set(valve_ids))

@@ -32,6 +32,21 @@ class RecentSamples(BaseModel):
     position_deg: list[float]
 
 
+class MinuteSummaries(BaseModel):
+    """Columns, one entry per minute that holds samples, oldest first."""
+
+    valve_id: str
+    seconds: float
+    minute_t: list[float]
+    n: list[int]
+    position_min_deg: list[float]
+    position_max_deg: list[float]
+    position_mean_deg: list[float]
+    command_changes: list[int]
+    moving_s: list[float]
+    rolled_up: list[bool]
+
+
 class SessionInfo(BaseModel):
     auth_required: bool
     role: str | None

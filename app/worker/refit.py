@@ -2,6 +2,7 @@
 transaction -> store coefficients, domain and fit error and mark the version ready or failed.
 
 Until a version's fit is ready, prognoses keep using the newest ready surrogate of the model.
+The same loop prunes raw telemetry past its retention period (app/services/retention.py).
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ import logging
 import os
 import socket
 import threading
+import time
 import traceback
 from collections.abc import Callable
 
@@ -18,6 +20,7 @@ from prognostics import PrognosticsError, SurrogateFit, ValveParams, fit_surroga
 from app.db.engine import Database
 from app.repositories import jobs as jobs_repo
 from app.repositories import valve_models as models_repo
+from app.services.retention import RetentionPolicy, prune
 
 log = logging.getLogger("valve_health.worker")
 
@@ -75,12 +78,29 @@ def run_once(db: Database, *, worker_id: str | None = None, lease_s: float = 180
     return job_id
 
 
+def _prune(db: Database, retention: RetentionPolicy) -> None:
+    try:
+        report = prune(db, policy=retention)
+    except Exception:  # a database hiccup: the next period tries again
+        log.exception("pruning raw telemetry failed")
+        return
+    if report.batches:
+        log.info("pruned %d raw batches (%d samples) of %d valves into %d minute rollups",
+                 report.batches, report.samples, report.valves, report.minutes)
+
+
 def run_forever(db: Database, *, stop: threading.Event, poll_s: float = 1.0, lease_s: float = 1800.0,
-                worker_id: str | None = None, fit: FitFunction = fit_surrogate) -> None:
-    """Poll until ``stop`` is set; drains the queue before sleeping."""
+                worker_id: str | None = None, fit: FitFunction = fit_surrogate,
+                retention: RetentionPolicy | None = None) -> None:
+    """Poll until ``stop`` is set; drains the queue before sleeping. With ``retention``, prunes
+    raw telemetry at start and every ``retention.interval_s`` between jobs."""
     worker_id = worker_id or default_worker_id()
     log.info("refit worker %s started", worker_id)
+    next_prune = time.monotonic()
     while not stop.is_set():
+        if retention is not None and time.monotonic() >= next_prune:
+            _prune(db, retention)
+            next_prune = time.monotonic() + retention.interval_s
         try:
             job_id = run_once(db, worker_id=worker_id, lease_s=lease_s, fit=fit)
         except Exception:  # keep the loop alive on database hiccups; the job lease recovers it
@@ -94,11 +114,13 @@ def run_forever(db: Database, *, stop: threading.Event, poll_s: float = 1.0, lea
 class WorkerThread:
     """The worker run inside the API process (``valve-health serve`` without --no-worker)."""
 
-    def __init__(self, db: Database, *, poll_s: float, lease_s: float) -> None:
+    def __init__(self, db: Database, *, poll_s: float, lease_s: float,
+                 retention: RetentionPolicy | None = None) -> None:
         self._stop = threading.Event()
         self._thread = threading.Thread(
             target=run_forever, name="refit-worker", daemon=True,
-            kwargs={"db": db, "stop": self._stop, "poll_s": poll_s, "lease_s": lease_s})
+            kwargs={"db": db, "stop": self._stop, "poll_s": poll_s, "lease_s": lease_s,
+                    "retention": retention})
 
     def start(self) -> None:
         self._thread.start()

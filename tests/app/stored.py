@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from sqlalchemy import select
+from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
-from app.models import RefitJob, TelemetryBatch
+from app.models import RefitJob, TelemetryBatch, TelemetryRollup
 
 
 def jobs_of(session: Session, model_id: str) -> list[RefitJob]:
@@ -15,3 +15,18 @@ def jobs_of(session: Session, model_id: str) -> list[RefitJob]:
 def batches_of(session: Session, valve_id: str) -> list[TelemetryBatch]:
     return list(session.scalars(
         select(TelemetryBatch).where(TelemetryBatch.valve_id == valve_id).order_by(TelemetryBatch.t0)))
+
+
+def rollups_of(session: Session, valve_id: str) -> list[tuple]:
+    """(minute_t, n, position min/max/mean, command_changes, moving_s) per stored minute, in order."""
+    r = TelemetryRollup
+    return [tuple(row) for row in session.execute(
+        select(r.minute_t, r.n, r.position_min_deg, r.position_max_deg, r.position_mean_deg,
+               r.command_changes, r.moving_s).where(r.valve_id == valve_id).order_by(r.minute_t))]
+
+
+def age_batches(session: Session, valve_id: str, *, before_t: float, received_at) -> None:
+    """Pretend the valve's batches that start before ``before_t`` were received at ``received_at``."""
+    session.execute(update(TelemetryBatch)
+                    .where(TelemetryBatch.valve_id == valve_id, TelemetryBatch.t0 < before_t)
+                    .values(received_at=received_at))

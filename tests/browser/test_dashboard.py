@@ -71,7 +71,7 @@ def test_valve_page_draws_its_charts_and_exports_csv(page, server, telemetry, sc
     page.goto(f"{server.url}/valves/a1?token=rd")
     page.wait_for_selector("#live-state[data-state=live]")
     colours = {"#chart-friction": (181, 70, 47), "#chart-wear": (122, 79, 176), "#chart-rul": (217, 122, 0),
-               "#chart-fm": (47, 143, 91), "#chart-trace": (47, 111, 173)}
+               "#chart-fm": (47, 143, 91), "#chart-trace": (47, 111, 173), "#chart-minutes": (47, 111, 173)}
     for chart, rgb in colours.items():
         page.wait_for_function(f"{_pixels(chart, rgb)} > 30")
     assert page.locator("#summary [data-col=status]").inner_text() != "no data"

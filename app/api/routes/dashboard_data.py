@@ -1,6 +1,7 @@
 """Read endpoints the dashboard needs: ``GET /session`` (is a key needed, what may this one do),
-``GET /prognoses`` (the fleet with full prognoses) and ``GET /valves/{valve_id}/samples`` (the
-recent position trace against the command)."""
+``GET /prognoses`` (the fleet with full prognoses), ``GET /valves/{valve_id}/samples`` (the
+recent position trace against the command) and ``GET /valves/{valve_id}/minutes`` (per-minute
+summaries over a long range)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
 from app.api.auth import may, role_for
 from app.api.deps import DbDep, ReadAccess, SettingsDep
-from app.schemas.dashboard import FleetPrognoses, RecentSamples, SessionInfo
+from app.schemas.dashboard import FleetPrognoses, MinuteSummaries, RecentSamples, SessionInfo
 from app.schemas.identifiers import ID_PATTERN
 from app.services import dashboard as service
 
@@ -52,3 +53,15 @@ def recent_samples(
     """The raw samples of the last ``seconds`` (telemetry clock), with the command as a set-point
     in degrees (eq. 12)."""
     return service.recent_samples(db, valve_id=valve_id, seconds=seconds)
+
+
+@router.get("/valves/{valve_id}/minutes", response_model=MinuteSummaries)
+def minutes(
+    valve_id: ValveId, _: ReadAccess, db: DbDep,
+    seconds: Annotated[float, Query(gt=0, le=7 * 86400,
+                                    description="how far back from the last sample, s")] = 86400.0,
+) -> dict[str, Any]:
+    """Per-minute summaries (count, position min/max/mean, command changes, moving time) of the
+    last ``seconds``: stored rollups where the raw samples were pruned, computed from raw ones
+    elsewhere."""
+    return service.minutes(db, valve_id=valve_id, seconds=seconds)

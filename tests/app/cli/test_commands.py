@@ -9,7 +9,7 @@ from app.cli import build_parser
 
 def test_every_subcommand_is_registered():
     parser = build_parser()
-    for argv in (["serve"], ["worker"], ["migrate"], ["demo"], ["evaluate", "--json"]):
+    for argv in (["serve"], ["worker"], ["migrate"], ["prune"], ["demo"], ["evaluate", "--json"]):
         assert callable(parser.parse_args(argv).func), argv
 
 

@@ -15,7 +15,8 @@ from app.db.engine import Base, make_engine, normalize_url
 from app.db.migrate import downgrade, upgrade
 from tests.conftest import POSTGRES_URL, _with_search_path
 
-TABLES = {"valve_models", "surrogates", "refit_jobs", "valves", "telemetry_batches", "prognosis_snapshots"}
+TABLES = {"valve_models", "surrogates", "refit_jobs", "valves", "telemetry_batches", "telemetry_rollups",
+          "prognosis_snapshots"}
 
 
 @pytest.fixture

@@ -145,3 +145,31 @@ def test_in_process_worker_thread_fits_new_models(database_url):
 def test_job_rows_have_the_expected_columns():
     assert {"id", "model_id", "model_version", "status", "attempts", "claimed_by", "claimed_at"} <= set(
         RefitJob.__table__.columns.keys())
+
+
+def test_worker_loop_prunes_raw_telemetry_when_retention_is_set(registered, db):
+    from app.services.retention import RetentionPolicy
+    from app.worker import run_forever
+    from tests.app.known_telemetry import KNOWN_ROLLUPS, M, OLD, post_known
+    from tests.app.stored import age_batches, rollups_of
+
+    post_known(registered)
+    with db.write() as session:
+        age_batches(session, "v1", before_t=M + 150, received_at=utcnow() - OLD)
+    stop = threading.Event()
+    worker = threading.Thread(target=run_forever, kwargs={
+        "db": db, "stop": stop, "poll_s": 0.05, "retention": RetentionPolicy(days=1.0, interval_s=0.05)})
+    worker.start()
+    try:
+        deadline = time.monotonic() + 30
+        while True:
+            with db.read() as session:
+                if rollups_of(session, "v1"):
+                    break
+            assert time.monotonic() < deadline, "the worker did not prune"
+            time.sleep(0.05)
+    finally:
+        stop.set()
+        worker.join(10)
+    with db.read() as session:
+        assert rollups_of(session, "v1") == KNOWN_ROLLUPS

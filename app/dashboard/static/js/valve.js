@@ -1,11 +1,13 @@
 // One valve: b, w_b, RUL and f_m over usage time with their spread, the recent position trace
-// against the command, a usage-range selection and a CSV export; appended to live.
+// against the command, the last day per minute (rollups where raw samples were pruned), a
+// usage-range selection and a CSV export; appended to live.
 
 import { age, el, finite, fixedHours, hours, num, pct, STALE_AFTER_S, STATUS_LABEL } from "./format.js";
 import { api, liveStream, setLiveState, startPage } from "./session.js";
 
 const valveId = decodeURIComponent(window.location.pathname.replace(/\/+$/, "").split("/").pop());
 const TRACE_S = 120;
+const MINUTES_S = 86400;
 const CHART_HEIGHT = 220;
 const HISTORY_PAGE = 10000;
 const HISTORY_MAX = 200000;
@@ -78,6 +80,26 @@ function traceChart() {
   }, [[], [], []], box);
 }
 
+function minutesChart() {
+  const box = document.getElementById("chart-minutes");
+  const edge = { stroke: "#2f6fad", width: 1, dash: [4, 3], points: { show: false }, value: (_, v) => num(v, 1) };
+  charts["chart-minutes"] = new uPlot({
+    width: box.clientWidth || 900, height: CHART_HEIGHT,
+    scales: { x: { time: false }, y: { range: (u, lo, hi) => [Math.min(-5, lo), Math.max(95, hi)] },
+              s: { range: [0, 60] } },
+    axes: [{ label: "hours before the last sample" }, { label: "°", size: 50 },
+           { scale: "s", side: 1, label: "moving s per minute", grid: { show: false } }],
+    series: [
+      { label: "h", value: (_, v) => num(v, 3) },
+      { label: "mean position", stroke: "#2f6fad", width: 2, points: { show: false }, value: (_, v) => num(v, 1) },
+      { label: "min", ...edge },
+      { label: "max", ...edge },
+      { label: "moving", scale: "s", stroke: "#2f8f5b", width: 1, points: { show: false }, value: (_, v) => num(v, 1) },
+    ],
+    bands: [{ series: [3, 2], fill: "rgba(47, 111, 173, 0.15)" }],
+  }, [[], [], [], [], []], box);
+}
+
 function applyRange() {
   const lastH = snapshots.length ? hours(snapshots[snapshots.length - 1].usage_time_s) : null;
   for (const u of Object.values(charts)) {
@@ -142,6 +164,13 @@ async function loadTrace() {
   charts["chart-trace"].setData([s.t.map((t) => t - end), s.command_deg, s.position_deg]);
 }
 
+async function loadMinutes() {
+  const m = await api(`/valves/${encodeURIComponent(valveId)}/minutes`, { seconds: MINUTES_S });
+  const end = valve?.last_t ?? (m.minute_t.length ? m.minute_t[m.minute_t.length - 1] : 0);
+  charts["chart-minutes"].setData([m.minute_t.map((t) => (t - end) / 3600), m.position_mean_deg,
+                                   m.position_min_deg, m.position_max_deg, m.moving_s]);
+}
+
 async function loadValve() {
   // the fleet listing carries label, site and model: page through it until the valve turns up
   for (let offset = 0; ; offset += 1000) {
@@ -153,13 +182,14 @@ async function loadValve() {
 }
 
 async function reload() {
-  await Promise.all([loadHistory(), loadTrace()]);
+  await Promise.all([loadHistory(), loadTrace(), loadMinutes()]);
   drawHistory();
   summary();
 }
 
 let drawTimer = null;
 let traceTimer = null;
+let minutesTimer = null;
 function onPrognosis(message) {
   const p = message.prognosis;
   const last = snapshots[snapshots.length - 1];
@@ -167,6 +197,8 @@ function onPrognosis(message) {
   snapshots.push({ last_t: p.last_t, usage_time_s: p.usage_time_s, samples: p.samples, prognosis: p });
   drawTimer ??= setTimeout(() => { drawTimer = null; drawHistory(); summary(); }, 300);
   traceTimer ??= setTimeout(() => { traceTimer = null; loadTrace().catch(showError); }, 1500);
+  if (valve) valve.last_t = p.last_t;
+  minutesTimer ??= setTimeout(() => { minutesTimer = null; loadMinutes().catch(showError); }, 60000);
 }
 
 function csv() {
@@ -212,6 +244,7 @@ async function main() {
   bandChart("chart-fm", { label: "f_m", color: "#2f8f5b", fill: "rgba(47, 143, 91, 0.18)", yLabel: "f_m", digits: 2,
                           lowLabel: "p05", highLabel: "p95" });
   traceChart();
+  minutesChart();
   window.addEventListener("resize", () => {
     for (const [id, u] of Object.entries(charts)) {
       u.setSize({ width: document.getElementById(id).clientWidth, height: CHART_HEIGHT });
