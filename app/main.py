@@ -34,9 +34,7 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
 
             upgrade(settings.database_url)
         background_checkpoints = settings.sqlite_checkpoint_s > 0
-        db = Database.from_url(settings.database_url,
-                               sqlite_busy_timeout_ms=settings.sqlite_busy_timeout_ms,
-                               sqlite_autocheckpoint=not background_checkpoints)
+        db = Database.from_settings(settings, sqlite_autocheckpoint=not background_checkpoints)
         checkpointer = None
         if db.dialect == "sqlite" and background_checkpoints:
             checkpointer = WalCheckpointer(db.engine, settings.sqlite_checkpoint_s)

@@ -95,6 +95,15 @@ class Settings(BaseSettings):
     prune_interval_s: float = Field(3600.0, gt=0)
     prune_max_batches: int = Field(1000, ge=1)
 
+    # while the database is down, locked or read-only, requests answer 503 with this Retry-After
+    database_retry_after_s: int = Field(5, ge=1, le=3600)
+    # PostgreSQL: bound on one connection attempt, and on every statement (server-side), so a
+    # request fails in bounded time instead of hanging on a gone or stuck server
+    database_connect_timeout_s: float = Field(5.0, gt=0, le=600)
+    database_statement_timeout_s: float = Field(30.0, gt=0, le=3600)
+    # how long a request waits for a pooled connection when all are busy
+    database_pool_timeout_s: float = Field(10.0, gt=0, le=600)
+
     sqlite_busy_timeout_ms: int = Field(30_000, ge=0)
     # SQLite: the server checkpoints the write-ahead log from a background thread this often
     # instead of inside the commit that fills it (a ~25 ms pause in that request); 0 leaves

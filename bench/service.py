@@ -17,9 +17,6 @@ from __future__ import annotations
 
 import os
 import shutil
-import socket
-import subprocess
-import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -32,59 +29,13 @@ import httpx
 import numpy as np
 import orjson
 
+from bench.processes import rss_mb, server
 from prognostics import ValveParams
 from prognostics.simulate import Scenario, simulate
 
 API = "/api/v1"
 MODEL = {"inertia": 0.02, "motor_constant": 0.15, "resistance": 10.0, "friction": 1.0, "supply_voltage": 24.0,
          "deadband": 0.02, "min_steady_speed": 0.2, "position_noise": 0.2}
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@contextmanager
-def server(database_url: str):
-    """A ``valve-health serve`` subprocess on 127.0.0.1; yields (base_url, pid)."""
-    port = _free_port()
-    env = {**os.environ, "VALVE_HEALTH_DATABASE_URL": database_url, "VALVE_HEALTH_API_KEYS": ""}
-    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", str(port), "--log-level", "warning"],
-                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    base = f"http://127.0.0.1:{port}"
-    started = time.perf_counter()
-    try:
-        deadline = time.time() + 120
-        while time.time() < deadline:
-            if proc.poll() is not None:
-                raise RuntimeError(f"server exited: {proc.stderr.read().decode()[-2000:]}")
-            try:
-                if httpx.get(base + "/healthz", timeout=1).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                time.sleep(0.2)
-        else:
-            raise RuntimeError("server did not start within 120 s")
-        STARTUP["ready_s"] = time.perf_counter() - started
-        yield base, proc.pid
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-
-
-STARTUP: dict[str, float] = {}
-
-
-def rss_mb(pid: int) -> float:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024.0
-    return float("nan")
 
 
 def _streams(n_kinds: int, seconds: float) -> list[dict]:
@@ -198,8 +149,9 @@ def run(database_url: str | None = None, *, fleet_valves: int = 10_000, note: Ca
     tmp = tempfile.mkdtemp(prefix="valve-health-bench-")
     results: dict = {"database": (database_url or "sqlite").split("://")[0].split("+")[0]}
     try:
-        with fresh_database(database_url, tmp) as url, server(url) as (base, pid), \
-                httpx.Client(base_url=base, timeout=300) as client:
+        with fresh_database(database_url, tmp) as url, server(url, log_dir=Path(tmp)) as proc, \
+                httpx.Client(base_url=proc.base_url, timeout=300) as client:
+            base, pid = proc.base_url, proc.pid
             streams = _streams(6, 3600.0)
             ids = [f"V{i:05d}" for i in range(fleet_valves)]
             note(f"registering {fleet_valves} valves")
@@ -215,7 +167,7 @@ def run(database_url: str | None = None, *, fleet_valves: int = 10_000, note: Ca
             single_path = f"{API}/valves/{ids[0]}/telemetry"
             first = time.perf_counter()
             logger.post(single_path, bodies[0])
-            results["startup"] = {"ready_s": STARTUP["ready_s"], "first_batch_ms": (time.perf_counter() - first) * 1e3}
+            results["startup"] = {"ready_s": proc.ready_s, "first_batch_ms": (time.perf_counter() - first) * 1e3}
             queue = iter(bodies[1:])
 
             def single() -> int:

@@ -15,7 +15,7 @@ def cmd_worker(args: argparse.Namespace) -> int:
     from app.worker import run_forever
 
     settings = get_settings()
-    db = Database.from_url(settings.database_url, sqlite_busy_timeout_ms=settings.sqlite_busy_timeout_ms)
+    db = Database.from_settings(settings)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())

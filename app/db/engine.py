@@ -6,11 +6,17 @@ from __future__ import annotations
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import orjson
 from sqlalchemy import Engine, MetaData, create_engine, event
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import DeclarativeBase, Session, sessionmaker
+
+from app.db.unavailable import needs_new_connections
+
+if TYPE_CHECKING:
+    from app.settings import Settings
 
 NAMING_CONVENTION = {
     "ix": "ix_%(table_name)s_%(column_0_N_name)s",
@@ -45,9 +51,16 @@ def _json_dumps(value) -> str:
 
 
 def make_engine(url: str, *, sqlite_busy_timeout_ms: int = 30_000, sqlite_autocheckpoint: bool = True,
-                echo: bool = False, poolclass=None) -> Engine:
+                connect_timeout_s: float | None = None, statement_timeout_s: float | None = None,
+                pool_timeout_s: float = 30.0, echo: bool = False, poolclass=None) -> Engine:
     """An engine for ``url``. On SQLite, ``sqlite_autocheckpoint=False`` stops commits from
-    checkpointing the write-ahead log themselves; a :class:`~app.db.checkpointer.WalCheckpointer` must then do it."""
+    checkpointing the write-ahead log themselves; a :class:`~app.db.checkpointer.WalCheckpointer` must then do it.
+
+    On PostgreSQL, ``connect_timeout_s`` bounds a connection attempt and ``statement_timeout_s``
+    every statement (server-side), so a request fails within a bounded time when the server is
+    gone or stuck; a pooled connection is pinged before use, so one broken by a restart is
+    replaced instead of failing a request.
+    """
     url = normalize_url(url)
     extra = {"json_serializer": _json_dumps, "json_deserializer": orjson.loads}
     if poolclass is not None:
@@ -57,8 +70,24 @@ def make_engine(url: str, *, sqlite_busy_timeout_ms: int = 30_000, sqlite_autoch
         _configure_sqlite(engine, sqlite_busy_timeout_ms, sqlite_autocheckpoint)
         return engine
     if poolclass is None:
-        extra.update(pool_size=10, max_overflow=20)
-    return create_engine(url, echo=echo, pool_pre_ping=True, **extra)
+        extra.update(pool_size=10, max_overflow=20, pool_timeout=pool_timeout_s)
+    connect_args = {}
+    if connect_timeout_s is not None:
+        connect_args["connect_timeout"] = max(1, round(connect_timeout_s))  # libpq: whole seconds
+    engine = create_engine(url, echo=echo, pool_pre_ping=True, connect_args=connect_args, **extra)
+    if statement_timeout_s:
+        _set_statement_timeout(engine, statement_timeout_s)
+    return engine
+
+
+def _set_statement_timeout(engine: Engine, timeout_s: float) -> None:
+    # a session setting on each new connection (the URL's own ``options`` stay as they are);
+    # committed, or the pool's rollback on return would undo it
+    @event.listens_for(engine, "connect")
+    def _on_connect(dbapi_connection, _record) -> None:
+        with dbapi_connection.cursor() as cursor:
+            cursor.execute(f"SET statement_timeout = {int(timeout_s * 1000)}")
+        dbapi_connection.commit()
 
 
 def _configure_sqlite(engine: Engine, busy_timeout_ms: int, autocheckpoint: bool) -> None:
@@ -102,6 +131,14 @@ class Database:
     def from_url(cls, url: str, **kwargs) -> "Database":
         return cls(make_engine(url, **kwargs))
 
+    @classmethod
+    def from_settings(cls, settings: "Settings", **kwargs) -> "Database":
+        """The service's database with the timeouts of its settings."""
+        return cls.from_url(settings.database_url, sqlite_busy_timeout_ms=settings.sqlite_busy_timeout_ms,
+                            connect_timeout_s=settings.database_connect_timeout_s,
+                            statement_timeout_s=settings.database_statement_timeout_s,
+                            pool_timeout_s=settings.database_pool_timeout_s, **kwargs)
+
     @property
     def dialect(self) -> str:
         return self.engine.dialect.name
@@ -117,9 +154,19 @@ class Database:
 
     @contextmanager
     def write(self) -> Iterator[Session]:
-        """One write transaction: committed on success, rolled back on any exception."""
-        with self._write() as session, session.begin():
-            yield session
+        """One write transaction: committed on success, rolled back on any exception.
+
+        A failure that leaves the pooled connections unusable (a SQLite file found read-only)
+        replaces the pool, so the next request opens fresh connections and succeeds once the
+        file is writable again (app/db/unavailable.py).
+        """
+        try:
+            with self._write() as session, session.begin():
+                yield session
+        except Exception as exc:
+            if needs_new_connections(exc):
+                self.engine.dispose()  # checked-out connections close as they come back
+            raise
 
     def dispose(self) -> None:
         self.engine.dispose()

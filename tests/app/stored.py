@@ -5,7 +5,7 @@ from __future__ import annotations
 from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
-from app.models import RefitJob, TelemetryBatch, TelemetryRollup
+from app.models import PrognosisSnapshot, RefitJob, TelemetryBatch, TelemetryRollup, Valve
 
 
 def jobs_of(session: Session, model_id: str) -> list[RefitJob]:
@@ -30,3 +30,20 @@ def age_batches(session: Session, valve_id: str, *, before_t: float, received_at
     session.execute(update(TelemetryBatch)
                     .where(TelemetryBatch.valve_id == valve_id, TelemetryBatch.t0 < before_t)
                     .values(received_at=received_at))
+
+
+def snapshots_of(session: Session, valve_id: str) -> list[PrognosisSnapshot]:
+    return list(session.scalars(
+        select(PrognosisSnapshot).where(PrognosisSnapshot.valve_id == valve_id).order_by(PrognosisSnapshot.last_t)))
+
+
+def assert_stored_exactly(session: Session, valve_id: str, acknowledged: list[tuple[str, int]]) -> None:
+    """The valve holds exactly the ``acknowledged`` batches ((batch_id, samples), in time order),
+    each once with one prognosis snapshot, and its state counts them: nothing lost, nothing twice,
+    nothing half-written."""
+    batches = batches_of(session, valve_id)
+    assert [(b.batch_id, b.n) for b in batches] == acknowledged
+    assert [s.last_t for s in snapshots_of(session, valve_id)] == [b.t1 for b in batches]
+    valve = session.get(Valve, valve_id)
+    assert (valve.batches, valve.samples) == (len(batches), sum(n for _, n in acknowledged))
+    assert valve.last_t == (batches[-1].t1 if batches else None)
