@@ -2,7 +2,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: test test-fast demo evaluate bench clean
+.PHONY: test test-fast demo evaluate bench soak clean
 
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
@@ -31,6 +31,12 @@ evaluate: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) -m bench
+
+# ten minutes of 1,000 valves on PostgreSQL (SOAK_DATABASE, loopback only), two API processes, one worker
+SOAK_DATABASE ?= postgresql://postgres@127.0.0.1:5432/test
+SOAK_ARGS ?=
+soak: $(STAMP)
+	$(PY) -m bench.soak --database $(SOAK_DATABASE) $(SOAK_ARGS)
 
 clean:
 	rm -rf $(VENV) .pytest_cache .hypothesis

@@ -50,6 +50,7 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
             from app.worker import WorkerThread
 
             worker = WorkerThread(db, poll_s=settings.worker_poll_s, lease_s=settings.job_lease_s,
+                                  max_attempts=settings.job_max_attempts,
                                   retention=RetentionPolicy.from_settings(settings))
             worker.start()
         try:

@@ -87,6 +87,8 @@ class Settings(BaseSettings):
     worker_poll_s: float = Field(1.0, gt=0)
     # a job claimed longer ago than this without finishing is considered abandoned and re-claimed
     job_lease_s: float = Field(1800.0, gt=0)
+    # a job started this many times without finishing (each worker died) is marked failed
+    job_max_attempts: int = Field(3, ge=1, le=100)
 
     # raw telemetry retention: batches received longer ago than this many days are replaced by
     # per-minute rollups (unset: raw samples are kept forever)

@@ -38,7 +38,7 @@ MODEL = {"inertia": 0.02, "motor_constant": 0.15, "resistance": 10.0, "friction"
          "deadband": 0.02, "min_steady_speed": 0.2, "position_noise": 0.2}
 
 
-def _streams(n_kinds: int, seconds: float) -> list[dict]:
+def simulated_streams(n_kinds: int, seconds: float) -> list[dict]:
     """A few simulated valves' telemetry, reused (time-shifted) across the fleet."""
     params = ValveParams()
     out = []
@@ -152,7 +152,7 @@ def run(database_url: str | None = None, *, fleet_valves: int = 10_000, note: Ca
         with fresh_database(database_url, tmp) as url, server(url, log_dir=Path(tmp)) as proc, \
                 httpx.Client(base_url=proc.base_url, timeout=300) as client:
             base, pid = proc.base_url, proc.pid
-            streams = _streams(6, 3600.0)
+            streams = simulated_streams(6, 3600.0)
             ids = [f"V{i:05d}" for i in range(fleet_valves)]
             note(f"registering {fleet_valves} valves")
             _setup(client, ids)

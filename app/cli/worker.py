@@ -21,7 +21,8 @@ def cmd_worker(args: argparse.Namespace) -> int:
         signal.signal(sig, lambda *_: stop.set())
     try:
         run_forever(db, stop=stop, poll_s=args.poll_s or settings.worker_poll_s,
-                    lease_s=settings.job_lease_s, retention=RetentionPolicy.from_settings(settings))
+                    lease_s=settings.job_lease_s, max_attempts=settings.job_max_attempts,
+                    retention=RetentionPolicy.from_settings(settings))
     finally:
         db.dispose()
     return 0

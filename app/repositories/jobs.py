@@ -60,8 +60,20 @@ def get(session: Session, job_id: int) -> RefitJob | None:
     return session.get(RefitJob, job_id)
 
 
-def finish(session: Session, job_id: int, *, status: str, error: str | None = None) -> None:
-    session.execute(
-        update(RefitJob).where(RefitJob.id == job_id)
-        .values(status=status, error=error, finished_at=utcnow())
-    )
+def _held_by(job_id: int, worker_id: str):
+    return and_(RefitJob.id == job_id, RefitJob.status == "running", RefitJob.claimed_by == worker_id)
+
+
+def renew_lease(session: Session, job_id: int, *, worker_id: str, now: datetime | None = None) -> bool:
+    """Move the claim of a job ``worker_id`` still holds to ``now``; False when it holds it no more
+    (its lease ran out and another worker claimed the job)."""
+    result = session.execute(update(RefitJob).where(_held_by(job_id, worker_id)).values(claimed_at=now or utcnow()))
+    return result.rowcount == 1
+
+
+def finish(session: Session, job_id: int, *, status: str, error: str | None = None,
+           worker_id: str | None = None) -> bool:
+    """Close a job; with ``worker_id``, only while that worker still holds it (returns False if not)."""
+    where = _held_by(job_id, worker_id) if worker_id is not None else RefitJob.id == job_id
+    result = session.execute(update(RefitJob).where(where).values(status=status, error=error, finished_at=utcnow()))
+    return result.rowcount == 1

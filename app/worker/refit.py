@@ -1,6 +1,9 @@
 """Refit loop: claim a job (short transaction) -> ``prognostics.fit_surrogate`` outside any
-transaction -> store coefficients, domain and fit error and mark the version ready or failed.
+transaction, renewing the job's lease meanwhile -> store coefficients, domain and fit error and
+mark the version ready or failed.
 
+A job whose worker died (its lease ran out) is claimed again by the next worker; one started
+``max_attempts`` times without finishing is marked failed instead of killing workers for ever.
 Until a version's fit is ready, prognoses keep using the newest ready surrogate of the model.
 The same loop prunes raw telemetry past its retention period (app/services/retention.py).
 """
@@ -31,7 +34,36 @@ def default_worker_id() -> str:
     return f"{socket.gethostname()}:{os.getpid()}:{threading.get_ident()}"
 
 
-def run_once(db: Database, *, worker_id: str | None = None, lease_s: float = 1800.0,
+class _LeaseKeeper:
+    """Renews a job's lease every third of it while the fit runs, so a fit longer than the lease
+    is not taken for abandoned; notes when the lease was lost anyway (database away too long)."""
+
+    def __init__(self, db: Database, job_id: int, worker_id: str, lease_s: float) -> None:
+        self.lost = False
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, args=(db, job_id, worker_id, lease_s / 3),
+                                        name=f"lease-{job_id}", daemon=True)
+
+    def _run(self, db: Database, job_id: int, worker_id: str, every_s: float) -> None:
+        while not self._stop.wait(every_s):
+            try:
+                with db.write() as session:
+                    if not jobs_repo.renew_lease(session, job_id, worker_id=worker_id):
+                        self.lost = True
+                        return
+            except Exception:  # the database is briefly away: the next renewal may get through
+                log.warning("refit job %s: lease renewal failed", job_id, exc_info=True)
+
+    def __enter__(self) -> "_LeaseKeeper":
+        self._thread.start()
+        return self
+
+    def __exit__(self, *_exc) -> None:
+        self._stop.set()
+        self._thread.join()
+
+
+def run_once(db: Database, *, worker_id: str | None = None, lease_s: float = 1800.0, max_attempts: int = 3,
              fit: FitFunction = fit_surrogate) -> int | None:
     """Process one job; returns its id, or None when the queue is empty."""
     worker_id = worker_id or default_worker_id()
@@ -50,31 +82,41 @@ def run_once(db: Database, *, worker_id: str | None = None, lease_s: float = 180
                     session, surrogate.id, "failed",
                     message=f"superseded by version {model.version if model else '?'} before it was fitted")
             return job_id
+        if job.attempts > max_attempts:
+            started = job.attempts - 1
+            reason = (f"the fit was started {started} time{'s' if started != 1 else ''} and never finished "
+                      f"(its worker died or stalled past the {lease_s:g} s lease each time); not retried")
+            jobs_repo.finish(session, job_id, status="failed", error=reason)
+            models_repo.set_surrogate_status(session, surrogate.id, "failed", message=reason)
+            log.warning("refit job %s: model %s version %s failed: %s", job_id, model_id, version, reason)
+            return job_id
         surrogate_id = surrogate.id
         params_dict = dict(model.params)
-        models_repo.set_surrogate_status(session, surrogate_id, "fitting", message=f"fitting by {worker_id}")
+        models_repo.set_surrogate_status(session, surrogate_id, "fitting",
+                                         message=f"fitting by {worker_id} (attempt {job.attempts})")
 
     log.info("refit job %s: fitting model %s version %s", job_id, model_id, version)
-    try:
-        result = fit(ValveParams(**params_dict))
-    except (PrognosticsError, ArithmeticError, ValueError) as exc:
-        with db.write() as session:
-            models_repo.set_surrogate_status(session, surrogate_id, "failed",
-                                             message=f"fit raised {type(exc).__name__}: {exc}")
-            jobs_repo.finish(session, job_id, status="failed", error=traceback.format_exc(limit=5))
-        log.warning("refit job %s failed: %s", job_id, exc)
-        return job_id
-
-    d = result.to_dict()
+    with _LeaseKeeper(db, job_id, worker_id, lease_s):
+        try:
+            result = fit(ValveParams(**params_dict))
+        except (PrognosticsError, ArithmeticError, ValueError) as exc:
+            result = exc
+    if isinstance(result, Exception):
+        status, error = "failed", "".join(traceback.format_exception(result, limit=5))
+        fields = {"message": f"fit raised {type(result).__name__}: {result}"}
+    else:
+        d = result.to_dict()
+        status, error = ("ready", None) if result.success else ("failed", d["message"])
+        fields = {"fit": d, "coefficients": d["coefficients"], "domain": d["domain"], "message": d["message"],
+                  "max_rel_error": d["max_rel_error"], "rms_rel_error": d["rms_rel_error"]}
     with db.write() as session:
-        models_repo.set_surrogate_status(
-            session, surrogate_id, "ready" if result.success else "failed",
-            fit=d, coefficients=d["coefficients"], domain=d["domain"],
-            max_rel_error=d["max_rel_error"], rms_rel_error=d["rms_rel_error"], message=d["message"])
-        jobs_repo.finish(session, job_id, status="done" if result.success else "failed",
-                         error=None if result.success else d["message"])
-    log.info("refit job %s: model %s version %s %s (max rel error %.3g)", job_id, model_id, version,
-             "ready" if result.success else "failed", d["max_rel_error"])
+        # only while the job is still ours: after a lost lease another worker owns the version
+        if not jobs_repo.finish(session, job_id, status="done" if status == "ready" else "failed",
+                                error=error, worker_id=worker_id):
+            log.warning("refit job %s: lease lost to another worker; result of this fit dropped", job_id)
+            return job_id
+        models_repo.set_surrogate_status(session, surrogate_id, status, **fields)
+    log.info("refit job %s: model %s version %s %s (%s)", job_id, model_id, version, status, fields["message"])
     return job_id
 
 
@@ -90,7 +132,7 @@ def _prune(db: Database, retention: RetentionPolicy) -> None:
 
 
 def run_forever(db: Database, *, stop: threading.Event, poll_s: float = 1.0, lease_s: float = 1800.0,
-                worker_id: str | None = None, fit: FitFunction = fit_surrogate,
+                max_attempts: int = 3, worker_id: str | None = None, fit: FitFunction = fit_surrogate,
                 retention: RetentionPolicy | None = None) -> None:
     """Poll until ``stop`` is set; drains the queue before sleeping. With ``retention``, prunes
     raw telemetry at start and every ``retention.interval_s`` between jobs."""
@@ -102,7 +144,7 @@ def run_forever(db: Database, *, stop: threading.Event, poll_s: float = 1.0, lea
             _prune(db, retention)
             next_prune = time.monotonic() + retention.interval_s
         try:
-            job_id = run_once(db, worker_id=worker_id, lease_s=lease_s, fit=fit)
+            job_id = run_once(db, worker_id=worker_id, lease_s=lease_s, max_attempts=max_attempts, fit=fit)
         except Exception:  # keep the loop alive on database hiccups; the job lease recovers it
             log.exception("refit worker iteration failed")
             job_id = None
@@ -114,13 +156,13 @@ def run_forever(db: Database, *, stop: threading.Event, poll_s: float = 1.0, lea
 class WorkerThread:
     """The worker run inside the API process (``valve-health serve`` without --no-worker)."""
 
-    def __init__(self, db: Database, *, poll_s: float, lease_s: float,
+    def __init__(self, db: Database, *, poll_s: float, lease_s: float, max_attempts: int = 3,
                  retention: RetentionPolicy | None = None) -> None:
         self._stop = threading.Event()
         self._thread = threading.Thread(
             target=run_forever, name="refit-worker", daemon=True,
             kwargs={"db": db, "stop": self._stop, "poll_s": poll_s, "lease_s": lease_s,
-                    "retention": retention})
+                    "max_attempts": max_attempts, "retention": retention})
 
     def start(self) -> None:
         self._thread.start()

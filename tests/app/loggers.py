@@ -69,9 +69,10 @@ def post(client: httpx.Client, base_url: str, batch: Batch) -> Answer:
 
 
 def send_until_answered(client: httpx.Client, base_urls: list[str], batch: Batch, record: Record, *,
-                        stop: threading.Event, retry_s: float = 0.2) -> Answer | None:
-    """Post ``batch`` (to each of ``base_urls`` in turn) until it is acknowledged or refused."""
-    attempt = 0
+                        stop: threading.Event, retry_s: float = 0.2, first: int = 0) -> Answer | None:
+    """Post ``batch`` (to each of ``base_urls`` in turn, from ``first``) until it is acknowledged
+    or refused."""
+    attempt = first
     while not stop.is_set():
         answer = post(client, base_urls[attempt % len(base_urls)], batch)
         record.add(answer)
@@ -83,7 +84,8 @@ def send_until_answered(client: httpx.Client, base_urls: list[str], batch: Batch
 
 
 class LoggerThread(threading.Thread):
-    """Posts ``batches`` one after the other, ``pause_s`` apart."""
+    """Posts ``batches`` one after the other, ``pause_s`` apart; batch k goes to ``base_urls[k % n]``
+    first (so with several processes, consecutive batches of a valve go to different ones)."""
 
     def __init__(self, base_urls: list[str], batches: list[Batch], record: Record, stop: threading.Event,
                  *, pause_s: float = 0.0, timeout_s: float = 20.0) -> None:
@@ -94,9 +96,26 @@ class LoggerThread(threading.Thread):
 
     def run(self) -> None:
         with httpx.Client(timeout=self.timeout_s) as client:
-            for batch in self.batches:
-                if send_until_answered(client, self.base_urls, batch, self.record, stop=self.stop) is None:
+            for k, batch in enumerate(self.batches):
+                if send_until_answered(client, self.base_urls, batch, self.record, stop=self.stop, first=k) is None:
                     return
                 self.acknowledged += 1
                 if self.pause_s:
                     self.stop.wait(self.pause_s)
+
+
+def prognosis_without_id(base_url: str, valve_id: str) -> dict:
+    p = httpx.get(f"{base_url}{API}/valves/{valve_id}/prognosis", timeout=30).json()
+    p.pop("valve_id")
+    return p
+
+
+def replay_matches(base_url: str, valve_id: str, batches: list[Batch], *, model_id: str = "m1") -> None:
+    """The same batches posted one by one to a fresh valve end in the same filter state and
+    prognosis as ``valve_id`` did."""
+    replay = f"replay-{valve_id}"
+    with httpx.Client(base_url=base_url + API, timeout=30) as c:
+        assert c.put(f"/valves/{replay}", json={"model_id": model_id}).status_code == 201
+        for b in batches:
+            assert c.post(f"/valves/{replay}/telemetry", json=b.samples.body()).status_code == 200
+    assert prognosis_without_id(base_url, replay) == prognosis_without_id(base_url, valve_id)

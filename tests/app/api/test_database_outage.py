@@ -18,7 +18,7 @@ import pytest
 from bench.processes import start_server
 from tests import pg_cluster
 from tests.app.conftest import API, model_body
-from tests.app.loggers import Batch, LoggerThread, Record, post
+from tests.app.loggers import Batch, LoggerThread, Record, post, replay_matches
 from tests.app.stored import assert_stored_exactly
 
 pytestmark = pytest.mark.slow
@@ -51,22 +51,6 @@ def _assert_unavailable(answer) -> None:
     assert answer.retry_after == str(RETRY_AFTER_S)
     (item,) = answer.body["detail"]
     assert item["type"] == "database_unavailable" and "nothing was stored" in item["msg"], item
-
-
-def _prognosis_without_id(base_url: str, valve_id: str) -> dict:
-    p = httpx.get(f"{base_url}{API}/valves/{valve_id}/prognosis", timeout=30).json()
-    p.pop("valve_id")
-    return p
-
-
-def _replay_matches(base_url: str, valve_id: str, batches: list[Batch]) -> None:
-    """The same batches posted one by one to a fresh valve end in the same filter state."""
-    replay = f"replay-{valve_id}"
-    with httpx.Client(base_url=base_url + API, timeout=30) as c:
-        assert c.put(f"/valves/{replay}", json={"model_id": "m1"}).status_code == 201
-        for b in batches:
-            assert c.post(f"/valves/{replay}/telemetry", json=b.samples.body()).status_code == 200
-    assert _prognosis_without_id(base_url, replay) == _prognosis_without_id(base_url, valve_id)
 
 
 class Reader(threading.Thread):
@@ -111,13 +95,15 @@ def test_postgresql_stopped_and_restarted_under_load(cluster, samples, tmp_path)
         streams = {vid: _batches(samples, vid, 100) for vid in valve_ids}
         loggers = [LoggerThread([server.base_url], streams[vid], record, stop, pause_s=0.02, timeout_s=BOUND_S * 2)
                    for vid in valve_ids]
-        reader = Reader(server.base_url, "v0", stop)
-        for t in (*loggers, reader):
+        for t in loggers:
             t.start()
         deadline = time.monotonic() + 60
         while min(lg.acknowledged for lg in loggers) < 10:
             assert time.monotonic() < deadline, record.statuses()
             time.sleep(0.05)
+        reader = Reader(server.base_url, "v0", stop)  # v0 has a prognosis by now
+        reader.start()
+        time.sleep(0.5)
 
         cluster.stop("fast")  # every session is ended mid-request, then the server is gone
         down_at = time.monotonic()
@@ -155,7 +141,7 @@ def test_postgresql_stopped_and_restarted_under_load(cluster, samples, tmp_path)
                     assert_stored_exactly(session, vid, [(b.batch_id, BATCH) for b in streams[vid]])
         finally:
             db.dispose()
-        _replay_matches(server.base_url, "v0", streams["v0"])
+        replay_matches(server.base_url, "v0", streams["v0"])
     finally:
         server.stop()
 
@@ -225,6 +211,6 @@ def test_read_only_then_locked_sqlite_file_answers_503_then_recovers(samples, tm
         with sqlite3.connect(path) as check:
             assert check.execute("SELECT batch_id, n FROM telemetry_batches ORDER BY t0").fetchall() == [
                 (b.batch_id, BATCH) for b in batches]
-        _replay_matches(server.base_url, "v1", batches)
+        replay_matches(server.base_url, "v1", batches)
     finally:
         server.stop()
