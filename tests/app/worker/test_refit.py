@@ -173,3 +173,39 @@ def test_worker_loop_prunes_raw_telemetry_when_retention_is_set(registered, db):
         worker.join(10)
     with db.read() as session:
         assert rollups_of(session, "v1") == KNOWN_ROLLUPS
+
+
+def test_a_fit_longer_than_the_lease_keeps_its_job(client, db):
+    client.put(f"{API}/models/m1", json=model_body())
+    fitting = threading.Event()
+
+    def slow(params):  # the real fit, after three leases' worth of time
+        fitting.set()
+        time.sleep(1.5)
+        return fit_surrogate(params)
+
+    worker = threading.Thread(target=run_once, args=(db,), kwargs={"worker_id": "slow", "lease_s": 0.5, "fit": slow})
+    worker.start()
+    assert fitting.wait(30)
+    for _ in range(4):  # the lease keeps being renewed: nobody else may claim the job
+        time.sleep(0.3)
+        assert run_once(db, worker_id="other", lease_s=0.5) is None
+    worker.join(60)
+    with db.read() as session:
+        assert [(j.status, j.attempts, j.claimed_by) for j in jobs_of(session, "m1")] == [("done", 1, "slow")]
+    assert client.get(f"{API}/models/m1").json()["surrogate"]["status"] == "ready"
+
+
+def test_a_worker_that_lost_its_lease_drops_its_result(client, db):
+    client.put(f"{API}/models/m1", json=model_body())
+
+    def overtaken(params):  # meanwhile the lease ran out (the worker stalled) and another worker took over
+        with db.write() as session:
+            later = utcnow() + timedelta(seconds=1801)
+            assert jobs_repo.claim_next(session, worker_id="successor", lease_s=1800, now=later) is not None
+        return fit_surrogate(params)
+
+    assert run_once(db, worker_id="stalled", lease_s=1800, fit=overtaken) is not None
+    with db.read() as session:
+        assert [(j.status, j.attempts, j.claimed_by) for j in jobs_of(session, "m1")] == [("running", 2, "successor")]
+    assert client.get(f"{API}/models/m1").json()["surrogate"]["status"] == "fitting"  # the successor's to finish
