@@ -142,8 +142,6 @@ class Soak:
         self.tally = Tally()
         self.start = 0.0
         self.deadline = 0.0
-        self.stop = threading.Event()
-        self.model_ready_at: float | None = None
 
     def _send_batch(self, conns: list[Connection], r: int, i: int) -> None:
         vid = self.valve_ids[i]
@@ -209,7 +207,8 @@ class Soak:
             for i in range(k, n, threads):
                 j = r * n + i  # this request's place in the fleet's schedule
                 due = self.start + j / rate
-                if due > self.deadline or j >= self.args.max_requests or self.stop.is_set():
+                # bounded by the wall clock too: a service that falls behind does not stretch the run
+                if max(due, time.monotonic()) > self.deadline or j >= self.args.max_requests:
                     return
                 wait = due - time.monotonic()
                 if wait > 0:
@@ -357,7 +356,8 @@ def run(args: argparse.Namespace) -> dict:
                                                      for s, e in zip(rss_start[:2], rss_end[:2])),
         "every acknowledged sample stored exactly once": missing == twice == unacknowledged == state_mismatch == 0,
         "prognoses after the model change use its surrogate": bool(after_change) and set(after_change) == {version},
-        "the load ran at the requested rate": len(acknowledged) >= 0.9 * min(args.rate * args.duration, args.max_requests),
+        "the service kept up with the requested rate (90%)":
+            len(acknowledged) >= 0.9 * min(args.rate * args.duration, args.max_requests),
     }
     report["passed"] = all(report["checks"].values())
     return report
