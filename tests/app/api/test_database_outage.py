@@ -123,11 +123,11 @@ def test_postgresql_stopped_and_restarted_under_load(cluster, samples, tmp_path)
         assert refused, "no POST was refused while PostgreSQL was down"
         for a in refused:
             _assert_unavailable(a)
-        assert max(a.elapsed_s for a in record.answers) < BOUND_S
+        assert max(a.elapsed_s for a in record.answers) < BOUND_S, sorted(a.elapsed_s for a in record.answers)[-5:]
         while_down = [a for a in reader.answers if down_at + 1 < a[2] < up_at]
         assert while_down and all(s == 503 and r == str(RETRY_AFTER_S) for s, r, _, _ in while_down), while_down
-        assert {s for s, *_ in reader.answers} <= {200, 503}
-        assert max(e for *_, e in reader.answers) < BOUND_S
+        assert {s for s, *_ in reader.answers} <= {200, 503}, reader.answers
+        assert max(e for *_, e in reader.answers) < BOUND_S, sorted(e for *_, e in reader.answers)[-5:]
         assert any(s == 200 for s, _, at, _ in reader.answers if at > up_at)  # reads recovered too
 
         final = record.final()
