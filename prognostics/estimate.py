@@ -16,7 +16,16 @@ from prognostics.errors import TelemetryError
 from prognostics.rul import RulDistribution, Summary, WearTrend, rul_distribution, stroke_time_s
 from prognostics.surrogate import SurrogateFit
 from prognostics.ukf import FilterState, FilterTuning, initial_filter_state, run_filter
-from prognostics.usage import FractionEstimate, UsageState, moving_fraction, update_usage
+from prognostics.usage import (
+    FractionEstimate,
+    GrowthState,
+    ShareEstimate,
+    UsageState,
+    growth_share,
+    moving_fraction,
+    update_growth,
+    update_usage,
+)
 from prognostics.valve import FULL_STROKE_RAD, ValveParams, command_to_setpoint_rad
 
 
@@ -26,6 +35,8 @@ class ValveEstimate:
 
     filter: FilterState
     usage: UsageState = field(default_factory=UsageState)
+    # the friction's observed growth against steady full-speed motion's (prognostics.usage)
+    growth: GrowthState = field(default_factory=GrowthState)
     trend: WearTrend = field(default_factory=WearTrend)
     last_t: float | None = None
     last_command_ma: float | None = None
@@ -38,13 +49,16 @@ class ValveEstimate:
         return self.usage.usage_s
 
     def to_dict(self) -> dict:
-        return {"filter": self.filter.to_dict(), "usage": self.usage.to_dict(), "trend": self.trend.to_dict(),
+        return {"filter": self.filter.to_dict(), "usage": self.usage.to_dict(),
+                "growth": self.growth.to_dict(), "trend": self.trend.to_dict(),
                 "last_t": self.last_t, "last_command_ma": self.last_command_ma, "samples": self.samples,
                 "converged_usage_s": self.converged_usage_s, "reacquisitions": self.reacquisitions}
 
     @classmethod
     def from_dict(cls, d: dict) -> "ValveEstimate":
-        return cls(filter=FilterState.from_dict(d["filter"]), usage=UsageState.from_dict(d["usage"]),
+        # estimates stored before the growth was tracked start recording it now
+        growth = GrowthState.from_dict(d["growth"]) if "growth" in d else GrowthState()
+        return cls(filter=FilterState.from_dict(d["filter"]), usage=UsageState.from_dict(d["usage"]), growth=growth,
                    trend=WearTrend.from_dict(d["trend"]),
                    last_t=None if d["last_t"] is None else float(d["last_t"]),
                    last_command_ma=None if d["last_command_ma"] is None else float(d["last_command_ma"]),
@@ -158,6 +172,7 @@ def _finish(work: _Work) -> IngestResult:
         hit = np.flatnonzero(spread <= tuning.target_spread_initial)
         converged_usage_s = float(cum_usage[hit[0] if hit.size else n - 1])
     trend = estimate.trend
+    growth = estimate.growth
     if converged:
         # one trend point per trend_interval_s of usage, once the filter has settled
         seg = np.flatnonzero(cum_usage >= converged_usage_s + tuning.trend_warmup_s)
@@ -167,11 +182,16 @@ def _finish(work: _Work) -> IngestResult:
             pick = seg[np.flatnonzero(np.diff(np.concatenate([[0.0], ticks])) > 0)]
             pending = float(acc[-1] - ticks[-1] * tuning.trend_interval_s)
             trend = trend.add(b[pick], w[pick], pending)
+            # the friction's growth over each sample against steady full-speed motion's
+            log_b = np.log(np.maximum(b, 1e-300))
+            step = np.diff(np.concatenate([[math.log(max(float(fs.mean[2]), 1e-300))], log_b]))
+            speed = params.steady_speed(b[seg])
+            growth = update_growth(growth, dt[seg], step[seg], w[seg] * speed * speed * dt[seg])
 
     new = ValveEstimate(
         filter=FilterState(mean=work.x, cov=work.p, log_wear_noise=float(log_rho), converged=bool(converged),
                            repairs=fs.repairs + int(repairs)),
-        usage=usage, trend=trend, last_t=float(work.t[-1]), last_command_ma=float(work.u[-1]),
+        usage=usage, growth=growth, trend=trend, last_t=float(work.t[-1]), last_command_ma=float(work.u[-1]),
         samples=estimate.samples + n, converged_usage_s=converged_usage_s,
         reacquisitions=estimate.reacquisitions + int(reacq))
     return IngestResult(estimate=new, omega_rad_s=omega, friction=b, wear_rate=w, friction_var=pbb,
@@ -253,6 +273,9 @@ class Prognosis:
     wear_rate_mean: float
     wear_rate_std: float
     moving_fraction: FractionEstimate
+    # what rul_full_motion_s is divided by (eq. 20): the growth share once the filter has
+    # converged (``prognostics.usage.growth_share``), the moving fraction before
+    motion_share: FractionEstimate | ShareEstimate
     steady_speed_mean: float
     steady_speed_std: float
     stroke_time_s: float
@@ -266,6 +289,11 @@ class Prognosis:
     in_domain: bool
     unbounded_fraction: float
     trend_slope: float
+
+
+def _friction_log_std(fs: FilterState) -> float:
+    """The filter's relative std of b (its std of log b to first order)."""
+    return math.sqrt(max(float(fs.cov[2, 2]), 0.0)) / max(float(fs.mean[2]), 1e-300)
 
 
 def _set_variance(cov: np.ndarray, i: int, var: float) -> None:
@@ -322,7 +350,15 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
     """RUL/EOL of one valve from its estimate (constant work per call).
 
     ``use_trend=False`` gives the paper's prediction: the filter's latest w_b and covariance,
-    constant wear rate (eq. 26).
+    constant wear rate (eq. 26), RUL at full motion divided by the moving fraction (eq. 20).
+
+    The default divides by the growth share instead (``prognostics.usage.growth_share``):
+    eq. 26 integrates wear at the steady full-voltage speed, while real usage accelerates,
+    creeps through small moves and brakes, and the filter's w_b absorbs part of what its
+    lumped model misses. How fast the estimated friction actually grew per usage second, over
+    the growth steady full-speed motion at the filter's w_b would give, is the share that
+    turns eq. 26's RUL at full motion into usage time whatever the stroke pattern and the
+    logger's sample period; the moving fraction is its prior until that growth has been seen.
     """
     fs = estimate.filter
     fraction = moving_fraction(estimate.usage, tuning.moving_block_s)
@@ -332,10 +368,11 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
     mean_bw = fs.mean[2:4].copy()
     rate = estimate.trend.rate_at(float(fs.mean[2]), slope) if fs.converged else None
     use_trend_line = rate is not None and rate > 0
+    share = growth_share(estimate.growth, fraction, _friction_log_std(fs)) if use_trend and use_trend_line else fraction
     if use_trend and use_trend_line:
         mean_bw[1] = math.log(rate)
     dist: RulDistribution = rul_distribution(
-        params, surrogate, mean_bw, cov_bw, fraction, estimate.usage_time_s,
+        params, surrogate, mean_bw, cov_bw, share, estimate.usage_time_s,
         trend_slope=slope, rul_cap_s=tuning.rul_cap_s, draws=draws)
     b_mean = float(fs.mean[2])
     # the estimate is usable once the prediction's wear rate comes from the trend line (the
@@ -354,7 +391,7 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
         samples=estimate.samples, usage_time_s=estimate.usage_time_s, last_t=estimate.last_t,
         friction_mean=b_mean, friction_std=float(math.sqrt(max(fs.cov[2, 2], 0.0))),
         wear_rate_mean=fs.wear_rate, wear_rate_std=fs.wear_rate_std,
-        moving_fraction=fraction, steady_speed_mean=dist.steady_speed_mean,
+        moving_fraction=fraction, motion_share=share, steady_speed_mean=dist.steady_speed_mean,
         steady_speed_std=dist.steady_speed_std, stroke_time_s=stroke_time_s(params, speed),
         max_stroke_time_s=params.max_stroke_time_s, rul_s=dist.rul_s,
         rul_full_motion_s=dist.rul_full_motion_s, eol_usage_s=dist.eol_usage_s,

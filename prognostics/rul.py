@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit
 
 from prognostics.surrogate import SurrogateFit, simulate_to_eol
-from prognostics.usage import FractionEstimate
+from prognostics.usage import FractionEstimate, ShareEstimate
 from prognostics.valve import (
     FASTMATH,
     FULL_STROKE_RAD,
@@ -298,7 +298,7 @@ def _rul_draws(mean_b, mean_log_w, chol, z, u, f_p, f_q, coef, domain, use_surro
         x = min(x, cap)
         rul100[i] = x
         f = _interp(u[i], f_p, f_q)
-        f = min(max(f, 1e-6), 1.0)
+        f = max(f, 1e-6)  # a moving fraction, or a growth share (which may exceed 1)
         y = min(x / f, cap)  # eq. 20
         rul[i] = y
         if y >= cap:
@@ -326,7 +326,7 @@ def _cholesky_2x2(cov: np.ndarray) -> np.ndarray:
 
 
 def rul_distribution(params: ValveParams, surrogate: SurrogateFit | None, mean_bw: np.ndarray,
-                     cov_bw: np.ndarray, fraction: FractionEstimate, usage_time_s: float, *,
+                     cov_bw: np.ndarray, fraction: FractionEstimate | ShareEstimate, usage_time_s: float, *,
                      trend_slope: float = 0.0, rul_cap_s: float = 1e9,
                      draws: tuple[np.ndarray, np.ndarray] | None = None) -> RulDistribution:
     """Map N(mean_bw, cov_bw) over (b, log w_b) and the moving-fraction posterior to RUL.

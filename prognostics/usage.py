@@ -67,30 +67,40 @@ def update_usage(state: UsageState, dt_usage_s: np.ndarray, moving_s: np.ndarray
     """
     dt = np.asarray(dt_usage_s, dtype=np.float64)
     mv = np.asarray(moving_s, dtype=np.float64)
-    usage = state.usage_s + float(dt.sum())
-    moving_s = state.moving_s + float(mv.sum())
     cum_u = state.block_usage_s + np.cumsum(dt)
     cum_m = state.block_moving_s + np.cumsum(mv)
-    blocks, mean, m2 = state.blocks, state.block_mean, state.block_m2
-    start_u, start_m = 0.0, 0.0
+    blocks, mean, m2, start_u, start_m, _ = _close_blocks(cum_u, cum_m, cum_u, block_s, state.blocks,
+                                                          state.block_mean, state.block_m2)
+    rest_u = (cum_u[-1] - start_u) if cum_u.size else state.block_usage_s
+    rest_m = (cum_m[-1] - start_m) if cum_m.size else state.block_moving_s
+    return UsageState(usage_s=state.usage_s + float(dt.sum()), moving_s=state.moving_s + float(mv.sum()),
+                      block_usage_s=float(rest_u), block_moving_s=float(rest_m), blocks=blocks,
+                      block_mean=float(mean), block_m2=float(m2))
+
+
+def _close_blocks(cum_u: np.ndarray, cum_num: np.ndarray, cum_den: np.ndarray, block_s: float, blocks: int,
+                  mean: float, m2: float) -> tuple[int, float, float, float, float, float]:
+    """Close the blocks that the running sums (from the open block's start) complete: each
+    block's ratio num/den goes into a Welford mean and sum of squares. Blocks close when their
+    usage time ``cum_u`` reaches ``block_s``; a sample goes to the block it ends in.
+
+    Returns (blocks, mean, m2, and the sums u, num, den where the open block starts).
+    """
+    start_u = start_n = start_d = 0.0
     # a microsecond of slack so that sums of sample periods land on block boundaries the
     # same way however the samples were batched
     edge = block_s - 1e-6
     while cum_u.size and cum_u[-1] - start_u >= edge:
         idx = int(np.searchsorted(cum_u - start_u, edge))
-        bu = cum_u[idx] - start_u
-        bm = cum_m[idx] - start_m
-        frac = bm / bu
-        blocks += 1
-        delta = frac - mean
-        mean += delta / blocks
-        m2 += delta * (frac - mean)
-        start_u, start_m = cum_u[idx], cum_m[idx]
-    rest_u = (cum_u[-1] - start_u) if cum_u.size else state.block_usage_s
-    rest_m = (cum_m[-1] - start_m) if cum_m.size else state.block_moving_s
-    return UsageState(usage_s=usage, moving_s=moving_s, block_usage_s=float(rest_u),
-                      block_moving_s=float(rest_m), blocks=blocks, block_mean=float(mean),
-                      block_m2=float(m2))
+        den = cum_den[idx] - start_d
+        if den > 0.0:
+            ratio = (cum_num[idx] - start_n) / den
+            blocks += 1
+            delta = ratio - mean
+            mean += delta / blocks
+            m2 += delta * (ratio - mean)
+        start_u, start_n, start_d = cum_u[idx], cum_num[idx], cum_den[idx]
+    return blocks, mean, m2, start_u, start_n, start_d
 
 
 def moving_fraction(state: UsageState, block_s: float) -> FractionEstimate:
@@ -112,3 +122,118 @@ def moving_fraction(state: UsageState, block_s: float) -> FractionEstimate:
         a, b = f * conc, (1.0 - f) * conc
     q = special.betaincinv(a, b, np.array([0.05, 0.95]))
     return FractionEstimate(mean=a / (a + b), p05=float(q[0]), p95=float(q[1]), a=float(a), b=float(b))
+
+
+# usage time per block of the growth share (friction grows ~1% of its way to EOL per block)
+GROWTH_BLOCK_S = 600.0
+# spread of log(share / moving fraction) before the friction's growth has been seen: the
+# growth share is the moving fraction times how fast the valve moves while it moves (strokes
+# that accelerate, creep through small steps and brake wear it less than steady motion)
+SHARE_PRIOR_LOG_STD = 0.15
+RECENCY_POWER = 2.0  # weights u^2: the last third of the record carries 70% of the weight
+
+
+@dataclass(frozen=True, slots=True)
+class GrowthState:
+    """How fast the estimated friction actually grew, against how fast the filter's w_b would
+    grow it if the valve ran at its steady full-voltage speed all of its usage time.
+
+    Sums over the samples recorded (after the filter has settled): ``growth`` of log b,
+    ``exposure`` = sum of w_b omega_ss(b)^2 dt (the log-b growth of steady full-speed motion),
+    with per-block ratios (blocks of ``GROWTH_BLOCK_S`` usage) for how much the share wanders.
+    """
+
+    growth: float = 0.0  # recency-weighted sums (``update_growth``)
+    exposure: float = 0.0
+    usage_s: float = 0.0
+    total_exposure: float = 0.0  # unweighted
+    block_usage_s: float = 0.0
+    block_growth: float = 0.0
+    block_exposure: float = 0.0
+    blocks: int = 0
+    block_mean: float = 0.0
+    block_m2: float = 0.0
+
+    def to_dict(self) -> dict:
+        return {name: getattr(self, name) for name in self.__slots__}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "GrowthState":
+        return cls(**{k: (int(v) if k == "blocks" else float(v)) for k, v in d.items()})
+
+
+def update_growth(state: GrowthState, dt_usage_s: np.ndarray, growth: np.ndarray,
+                  exposure: np.ndarray) -> GrowthState:
+    """Add samples: usage seconds ``dt_usage_s`` (n,), the growth of log b over each and the
+    growth steady full-speed motion at the filter's w_b would have given (n,)."""
+    dt = np.asarray(dt_usage_s, dtype=np.float64)
+    g = np.asarray(growth, dtype=np.float64)
+    e = np.asarray(exposure, dtype=np.float64)
+    cum_u = state.block_usage_s + np.cumsum(dt)
+    cum_g = state.block_growth + np.cumsum(g)
+    cum_e = state.block_exposure + np.cumsum(e)
+    blocks, mean, m2, su, sg, se = _close_blocks(cum_u, cum_g, cum_e, GROWTH_BLOCK_S, state.blocks,
+                                                 state.block_mean, state.block_m2)
+    if not dt.size:
+        return state
+    # the share drifts as the valve wears (strokes slow down): a sample recorded at usage u
+    # weighs (u / U)^RECENCY_POWER at usage U, so old growth fades on a memory that is a fixed
+    # share of the record (scale-free), and any split into batches gives the same sums
+    used = state.usage_s + float(dt.sum())
+    if used <= 0.0:
+        return state
+    u = state.usage_s + np.cumsum(dt)
+    weight = (u / used) ** RECENCY_POWER
+    keep = (state.usage_s / used) ** RECENCY_POWER
+    return GrowthState(growth=state.growth * keep + float(weight @ g),
+                       exposure=state.exposure * keep + float(weight @ e),
+                       usage_s=used, total_exposure=state.total_exposure + float(e.sum()), block_usage_s=float(cum_u[-1] - su),
+                       block_growth=float(cum_g[-1] - sg), block_exposure=float(cum_e[-1] - se),
+                       blocks=blocks, block_mean=float(mean), block_m2=float(m2))
+
+
+@dataclass(frozen=True, slots=True)
+class ShareEstimate:
+    """Lognormal posterior of a positive share (it may exceed 1): median exp(mu), log std sigma."""
+
+    mean: float
+    p05: float
+    p95: float
+    mu: float
+    sigma: float
+
+    def quantile_grid(self) -> tuple[np.ndarray, np.ndarray]:
+        """(probabilities, quantiles) at 19 points, to interpolate for many draws at once."""
+        return _PPF_GRID, np.exp(self.mu + self.sigma * special.ndtri(_PPF_GRID))
+
+
+def growth_share(state: GrowthState, fraction: FractionEstimate, friction_log_std: float) -> ShareEstimate:
+    """The share of usage time that wears the valve as steady full-speed motion would, with its
+    uncertainty: the moving fraction as a prior (log std ``SHARE_PRIOR_LOG_STD``), updated by
+    the friction's observed growth over the exposure.
+
+    The observed ratio's log variance has two parts: the error of the friction estimate at both
+    ends of the record (``friction_log_std`` each) over the growth seen, and how much the
+    per-block ratios wander over the number of blocks.
+    """
+    mu0 = math.log(max(fraction.mean, 1e-6))
+    var0 = SHARE_PRIOR_LOG_STD**2
+    mu, var = mu0, var0
+    if state.growth > 0.0 and state.exposure > 0.0:
+        ratio = state.growth / state.exposure
+        var_obs = 2.0 * friction_log_std**2 / state.growth**2
+        if state.blocks >= 3:
+            # the blocks' ratios scatter by the friction estimate's error at their ends too; what
+            # is left is how much the share itself wanders from block to block
+            block_exposure = state.total_exposure * GROWTH_BLOCK_S / state.usage_s
+            noise = 2.0 * friction_log_std**2 / block_exposure**2
+            wander = max(state.block_m2 / (state.blocks - 1) - noise, 0.0)
+            var_obs += wander / state.blocks / ratio**2
+        else:
+            var_obs += var0 * 4.0  # too few blocks to see the wander: let the prior lead
+        prec = 1.0 / var0 + 1.0 / var_obs
+        mu = (mu0 / var0 + math.log(ratio) / var_obs) / prec
+        var = 1.0 / prec
+    sigma = math.sqrt(var)
+    return ShareEstimate(mean=math.exp(mu + 0.5 * var), p05=math.exp(mu - 1.6448536269514722 * sigma),
+                         p95=math.exp(mu + 1.6448536269514722 * sigma), mu=mu, sigma=sigma)

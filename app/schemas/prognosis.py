@@ -23,12 +23,13 @@ def _finite_summary(s: Summary) -> dict[str, float | None]:
 def prognosis_document(p: LibraryPrognosis) -> dict[str, Any]:
     """The JSON-ready wire form of a library prognosis: plain floats, non-finite numbers as
     None, ``trend_slope`` as ``wear_trend_slope`` and the mean/std pairs as objects."""
-    mf = p.moving_fraction
+    mf, ms = p.moving_fraction, p.motion_share
     return {
         "samples": p.samples, "usage_time_s": _finite(p.usage_time_s), "last_t": _finite(p.last_t),
         "friction": {"mean": _finite(p.friction_mean), "std": _finite(p.friction_std)},
         "wear_rate": {"mean": _finite(p.wear_rate_mean), "std": _finite(p.wear_rate_std)},
         "moving_fraction": {"mean": _finite(mf.mean), "p05": _finite(mf.p05), "p95": _finite(mf.p95)},
+        "motion_share": {"mean": _finite(ms.mean), "p05": _finite(ms.p05), "p95": _finite(ms.p95)},
         "steady_speed": {"mean": _finite(p.steady_speed_mean), "std": _finite(p.steady_speed_std)},
         "stroke_time_s": _finite(p.stroke_time_s), "max_stroke_time_s": _finite(p.max_stroke_time_s),
         "rul_s": _finite_summary(p.rul_s), "rul_full_motion_s": _finite_summary(p.rul_full_motion_s),
@@ -77,6 +78,10 @@ class Prognosis(BaseModel):
     friction: MeanStd
     wear_rate: MeanStd
     moving_fraction: Fraction
+    motion_share: Fraction = Field(description=(
+        "share of usage time that wears the valve as steady full-speed motion would, from how fast the "
+        "estimated friction actually grew (may exceed 1); rul_s = rul_full_motion_s / motion_share (eq. 20). "
+        "The moving fraction until the estimate is usable"))
     steady_speed: MeanStd = Field(description="rad/s")
     stroke_time_s: float | None
     max_stroke_time_s: float | None = Field(None, description="stroke time at the end-of-life threshold, s")

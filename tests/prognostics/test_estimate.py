@@ -46,6 +46,9 @@ def assert_same(a: ValveEstimate, b: ValveEstimate):
     assert a.usage.usage_s == pytest.approx(b.usage.usage_s, rel=1e-12)
     assert a.usage.moving_s == pytest.approx(b.usage.moving_s, rel=1e-12)
     assert a.trend.n == b.trend.n
+    for name in ("growth", "exposure", "usage_s", "total_exposure", "block_m2"):
+        assert getattr(a.growth, name) == pytest.approx(getattr(b.growth, name), rel=1e-9, abs=1e-15), name
+    assert a.growth.blocks == b.growth.blocks
 
 
 @settings(max_examples=10, deadline=None)
@@ -122,6 +125,7 @@ def test_prognosis_fields_and_status(sim):
     # 900 s in: the filter has converged, the trend's history (from 600 s after that) is short
     assert est.filter.converged and est.trend.n < 30
     assert early.status == "learning" and not early.converged and math.isfinite(early.rul_s.p50)
+    assert early.motion_share == early.moving_fraction  # eq. 20 as in the paper while learning
     longer = simulate(Scenario("s", 2e-3, 0.0, 0.7, duration_s=2400.0), P, rng=np.random.default_rng(7))
     est = run(initial_estimate(P, T), longer.telemetry, [])
     assert est.trend.n >= 30
@@ -132,6 +136,13 @@ def test_prognosis_fields_and_status(sim):
     assert d.rul_s.p50 >= d.rul_full_motion_s.p50  # eq. 20 with f_m < 1
     assert d.eol_usage_s.p50 == pytest.approx(d.usage_time_s + d.rul_s.p50, rel=1e-9)
     assert 0.5 < d.moving_fraction.mean < 0.9
+    # once usable, eq. 20 divides by the share the friction's growth shows: the growth record has
+    # blocks by now, and the share is near the moving fraction on this steady-stroking valve
+    assert est.growth.blocks >= 2 and est.growth.growth > 0
+    share = d.motion_share
+    assert share.p05 < share.mean < share.p95
+    assert 0.7 < share.mean / d.moving_fraction.mean < 1.3
+    assert d.rul_s.p50 == pytest.approx(d.rul_full_motion_s.p50 / np.exp(share.mu), rel=0.05)
     assert d.steady_speed_mean == pytest.approx(P.steady_speed(d.friction_mean), rel=1e-2)
     # no surrogate: Algorithm 1 directly gives the same answer
     direct = predict(P, T, None, est)

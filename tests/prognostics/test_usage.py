@@ -53,3 +53,73 @@ def test_posterior_narrows_with_usage_and_brackets_the_estimate():
 def test_state_round_trips_through_a_dict():
     s = update_usage(UsageState(), np.full(7000, 0.1), 0.1 * (np.arange(7000) % 3 == 0), 60.0)
     assert UsageState.from_dict(s.to_dict()) == s
+
+
+# --- growth share -----------------------------------------------------------------------------
+
+from prognostics.usage import (  # noqa: E402
+    GROWTH_BLOCK_S,
+    RECENCY_POWER,
+    SHARE_PRIOR_LOG_STD,
+    FractionEstimate,
+    GrowthState,
+    growth_share,
+    update_growth,
+)
+
+PRIOR = FractionEstimate(mean=0.6, p05=0.5, p95=0.7, a=60.0, b=40.0)
+
+
+def _samples(n: int, ratio, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    dt = np.full(n, 0.1)
+    exposure = rng.uniform(0.0, 2e-5, size=n)  # steady full-speed growth of log b per sample
+    return dt, np.asarray(ratio) * exposure, exposure
+
+
+def test_growth_share_is_the_prior_before_any_growth():
+    share = growth_share(GrowthState(), PRIOR, friction_log_std=0.001)
+    assert share.mu == pytest.approx(np.log(0.6))
+    assert share.sigma == pytest.approx(SHARE_PRIOR_LOG_STD)
+    assert share.p05 < np.exp(share.mu) < share.p95
+
+
+def test_growth_share_recovers_a_known_share_and_may_exceed_one():
+    for true in (0.35, 1.3):
+        dt, g, e = _samples(200_000, true)
+        state = update_growth(GrowthState(), dt, g, e)
+        share = growth_share(state, PRIOR, friction_log_std=1e-4)
+        assert np.exp(share.mu) == pytest.approx(true, rel=2e-3)
+        assert share.sigma < 0.01
+        assert state.blocks == int(200_000 * 0.1 // GROWTH_BLOCK_S)
+
+
+def test_growth_share_weighs_recent_growth_more():
+    n = 100_000
+    ratio = np.where(np.arange(n) < n // 2, 0.5, 0.8)
+    dt, g, e = _samples(n, ratio, seed=3)
+    state = update_growth(GrowthState(), dt, g, e)
+    # the weighted ratio, computed directly: weights (u / U)^RECENCY_POWER
+    u = np.cumsum(dt)
+    w = (u / u[-1]) ** RECENCY_POWER
+    assert state.growth / state.exposure == pytest.approx((w @ g) / (w @ e), rel=1e-9)
+    assert state.growth / state.exposure > 0.5 * (0.5 + 0.8) + 0.05  # nearer the recent 0.8
+
+
+@settings(max_examples=30, deadline=None)
+@given(cuts=st.lists(st.integers(1, 19_999), max_size=12), seed=st.integers(0, 1000))
+def test_growth_in_pieces_equals_one_update(cuts, seed):
+    dt, g, e = _samples(20_000, 0.7, seed=seed)
+    dt[np.random.default_rng(seed).uniform(size=dt.size) < 0.05] = 0.0  # gaps are not usage
+    whole = update_growth(GrowthState(), dt, g, e)
+    piecewise = GrowthState()
+    for a, b in zip([0, *sorted(set(cuts))], [*sorted(set(cuts)), 20_000]):
+        piecewise = update_growth(piecewise, dt[a:b], g[a:b], e[a:b])
+    for name in GrowthState.__slots__:
+        assert getattr(piecewise, name) == pytest.approx(getattr(whole, name), rel=1e-9, abs=1e-15), name
+
+
+def test_growth_state_round_trips_through_a_dict():
+    dt, g, e = _samples(30_000, 0.9)
+    s = update_growth(GrowthState(), dt, g, e)
+    assert GrowthState.from_dict(s.to_dict()) == s
