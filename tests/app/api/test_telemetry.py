@@ -79,6 +79,7 @@ def test_prognosis_has_the_contract_fields(registered, samples):
     assert set(p["friction"]) >= {"mean", "std"} and set(p["wear_rate"]) >= {"mean", "std"}
     assert set(p["steady_speed"]) >= {"mean", "std"}
     assert set(p["moving_fraction"]) >= {"mean", "p05", "p95"}
+    assert set(p["motion_share"]) >= {"mean", "p05", "p95"}
     for key in ("rul_s", "rul_full_motion_s", "eol_usage_s"):
         assert set(p[key]) >= {"mean", "p05", "p50", "p95"}, key
         assert p[key]["p05"] <= p[key]["p50"] <= p[key]["p95"]
