@@ -186,3 +186,25 @@ def test_ingest_and_predict_many_equals_ingest_then_predict():
     with pytest.raises(TelemetryError, match="t_s"):
         ingest_and_predict_many([(P, T, None, ests[0], np.array([1.0, 1.0]), np.array([4.0, 4.0]),
                                   np.array([0.0, 0.0]))])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("period_s", [0.1, 0.5])
+def test_motion_share_times_the_wear_rate_is_the_observed_growth_rate(period_s):
+    """Oracle: friction-only wear, so d log b / dt = w_b omega^2 exactly in the simulator. The
+    share times the trend's wear rate must give the valve's true log-friction growth per usage
+    second over steady full-speed motion's: true growth over the integral of w_b omega_ss(b)^2."""
+    scenario = Scenario("s", 2e-3, 0.0, 0.6, duration_s=4000.0, sample_period_s=period_s)
+    sim = simulate(scenario, P, rng=np.random.default_rng(21))
+    per_batch = int(round(60.0 / period_s))
+    est = run(initial_estimate(P, T), sim.telemetry, list(range(per_batch, sim.telemetry.t_s.size, per_batch)))
+    d = predict(P, T, fit_surrogate(P), est)
+    assert d.converged
+    truth = sim.truth
+    t = sim.telemetry.t_s
+    dt = np.diff(t, prepend=t[0])
+    late = t >= t[-1] - 1200.0  # the share weighs recent usage most: compare the last 20 minutes
+    lb = np.log(truth.lumped_friction)
+    rate = (lb[late][-1] - lb[late][0]) / np.sum(P.steady_speed(truth.lumped_friction[late]) ** 2 * dt[late])
+    w_trend = est.trend.rate_at(float(est.filter.mean[2]), est.trend.slope(P, T.trend_min_span))
+    assert np.exp(d.motion_share.mu) * w_trend == pytest.approx(rate, rel=0.03)
