@@ -16,17 +16,21 @@ test: $(STAMP)
 test-fast: $(STAMP)
 	$(PY) -m pytest -m 'not slow'
 
+# make demo PORT=8001 (default: VALVE_HEALTH_PORT, else 8000)
 demo: $(STAMP)
-	$(VENV)/bin/valve-health demo
+	$(VENV)/bin/valve-health demo $(if $(PORT),--port $(PORT))
 
 # the paper's scenarios on the default and the paper's valve, then three valve families whose
-# seeds were never used for tuning (the defaults were chosen on family 101)
+# seeds were never used for tuning (the defaults were chosen on family 101). Figures and plots go
+# to the untracked artifacts/evaluation/; `make evaluate EVAL_OUT=docs` refreshes the committed ones.
 FAMILY_SEEDS ?= 202 303 404
+EVAL_OUT ?= artifacts/evaluation
 evaluate: $(STAMP)
-	$(VENV)/bin/valve-health evaluate --json --plots docs/plots > docs/evaluation.json
-	$(VENV)/bin/valve-health evaluate --valve paper --json --plots docs/plots/paper-valve > docs/evaluation-paper-valve.json
+	mkdir -p $(EVAL_OUT)
+	$(VENV)/bin/valve-health evaluate --json --plots $(EVAL_OUT)/plots > $(EVAL_OUT)/evaluation.json
+	$(VENV)/bin/valve-health evaluate --valve paper --json --plots $(EVAL_OUT)/plots/paper-valve > $(EVAL_OUT)/evaluation-paper-valve.json
 	for s in $(FAMILY_SEEDS); do \
-	  $(VENV)/bin/valve-health evaluate --family 8 --seed $$s --json --plots docs/plots/family$$s > docs/evaluation-family$$s.json || exit 1; \
+	  $(VENV)/bin/valve-health evaluate --family 8 --seed $$s --json --plots $(EVAL_OUT)/plots/family$$s > $(EVAL_OUT)/evaluation-family$$s.json || exit 1; \
 	done
 
 bench: $(STAMP)

@@ -7,6 +7,7 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
+from fastapi_offline import FastAPIOffline
 
 from app.api import errors
 from app.api.blocking import make_executor, make_prognostics_executor
@@ -65,7 +66,9 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
                 checkpointer.stop()
             db.dispose()
 
-    app = FastAPI(
+    # /docs (Swagger UI) and /redoc with their scripts served by the app: no CDN, works offline
+    app = FastAPIOffline(
+        static_url="/static/api-docs",
         title="valve-health",
         version="0.1.0",
         summary="Fleet prognostics for rotary valve actuators: telemetry in, RUL/EOL out.",

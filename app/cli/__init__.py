@@ -1,16 +1,27 @@
 """The ``valve-health`` command line: one module per subcommand (serve, worker, migrate, prune, demo,
-evaluate), each with a ``register(subparsers)``."""
+evaluate), each with a ``register(subparsers)``. A misconfiguration is one line on stderr and
+exit status 2, never a traceback."""
 
 from __future__ import annotations
 
 import argparse
 import logging
+import os
+import sys
 
 from app.cli import demo, evaluate, migrate, prune, serve, worker
+from app.cli.startup_checks import ConfigurationError, unknown_variables_line
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """Usage errors as one line (``valve-health serve: --port: must be 1-65535, was 74251``)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: {message}\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="valve-health", description="Prognostics service for rotary valve actuators.")
+    parser = OneLineParser(prog="valve-health", description="Prognostics service for rotary valve actuators.")
     sub = parser.add_subparsers(dest="command", required=True)
     for command in (serve, worker, migrate, prune, demo, evaluate):
         command.register(sub)
@@ -22,4 +33,11 @@ def main(argv: list[str] | None = None) -> int:
     logging.getLogger("alembic").setLevel(logging.WARNING)  # its per-plugin start-up lines bury the URL
     logging.getLogger("httpx").setLevel(logging.WARNING)  # the demo client logs every request
     args = build_parser().parse_args(argv)
-    return int(args.func(args) or 0)
+    unknown = unknown_variables_line(os.environ)
+    if unknown:
+        print(f"valve-health {args.command}: {unknown}", file=sys.stderr)
+    try:
+        return int(args.func(args) or 0)
+    except ConfigurationError as exc:
+        print(f"valve-health {args.command}: {exc}", file=sys.stderr)
+        return 2

@@ -13,6 +13,8 @@ from pathlib import Path
 import httpx
 import numpy as np
 
+from app.cli.startup_checks import ConfigurationError, bind_port, check_database, load_settings, port_number
+
 API = "/api/v1"
 MODEL_ID = "demo-actuator"
 SITES = ("north", "south", "east", "west")
@@ -58,11 +60,12 @@ def fleet(n: int, params, *, max_usage_s: float | None = None) -> list[DemoValve
     return out
 
 
-def _start_server(app, port: int):
+def _start_server(app, sock):
     import uvicorn
 
-    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
-    thread = threading.Thread(target=server.run, name="demo-server", daemon=True)
+    host, port = sock.getsockname()[:2]
+    server = uvicorn.Server(uvicorn.Config(app, host=host, port=port, log_level="warning"))
+    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, name="demo-server", daemon=True)
     thread.start()
     deadline = time.monotonic() + 60
     while not server.started:
@@ -127,7 +130,21 @@ def stream(http: httpx.Client, valves: list[DemoValve], *, speed: float, batch_s
     return posted
 
 
-def run_demo(*, valves: int = 12, speed: float = 200.0, port: int = 8000,
+def _claim(path: Path):
+    """An open lock file beside the database, locked for as long as this demo runs; a second
+    demo on the same file is refused before it deletes anything."""
+    import fcntl
+
+    lock = open(f"{path}.lock", "a+")  # noqa: SIM115 - held until the process ends
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        lock.close()
+        raise ConfigurationError(f"another demo is running on {path}; stop it or pass --database") from None
+    return lock
+
+
+def run_demo(*, valves: int = 12, speed: float = 200.0, port: int | None = None,
              database: str = "valve_health_demo.db", batch_s: float = 1.0, exit_when_done: bool = False,
              max_usage_s: float | None = None, seed: int = 2015) -> int:
     from prognostics import ValveParams
@@ -138,10 +155,13 @@ def run_demo(*, valves: int = 12, speed: float = 200.0, port: int = 8000,
     from app.settings import Settings
 
     if valves < 1 or speed <= 0 or batch_s <= 0:
-        print(f"valve-health demo: --valves must be >= 1 (was {valves}), --speed and --batch-s "
-              f"positive (were {speed}, {batch_s})", file=sys.stderr)
-        return 2
+        raise ConfigurationError(f"--valves must be >= 1 (was {valves}), --speed and --batch-s "
+                                 f"positive (were {speed}, {batch_s})")
+    port = load_settings(host="127.0.0.1", port=port).port  # --port, else VALVE_HEALTH_PORT
     path = Path(database).resolve()
+    check_database(f"sqlite:///{path}", connect=False)
+    lock = _claim(path)
+    sock = bind_port("127.0.0.1", port)  # refuse a busy port before deleting anything
     for suffix in ("", "-wal", "-shm"):
         Path(f"{path}{suffix}").unlink(missing_ok=True)
     settings = Settings(database_url=f"sqlite:///{path}", host="127.0.0.1", port=port, api_keys="")
@@ -152,7 +172,7 @@ def run_demo(*, valves: int = 12, speed: float = 200.0, port: int = 8000,
           "them, about half a minute)")
     sys.stdout.flush()
     warm_up()
-    server, thread = _start_server(create_app(settings, start_worker=True), port)
+    server, thread = _start_server(create_app(settings, start_worker=True), sock)
     base = f"http://127.0.0.1:{port}"
     print(f"valve-health demo: serving on {base} (database {path})")
     print(f"  open {base}/ for the live fleet dashboard (API documentation: {base}/docs)")
@@ -191,6 +211,8 @@ def run_demo(*, valves: int = 12, speed: float = 200.0, port: int = 8000,
     finally:
         server.should_exit = True
         thread.join(30)
+        sock.close()
+        lock.close()
     return 0
 
 
@@ -205,7 +227,7 @@ def register(subparsers) -> None:
     demo.add_argument("--valves", type=int, default=12, help="fleet size (>= 1, default 12)")
     demo.add_argument("--speed", type=float, default=200.0, help="simulated seconds per wall second")
     demo.add_argument("--batch-s", type=float, default=1.0, help="wall seconds between fleet posts")
-    demo.add_argument("--port", type=int, default=8000)
+    demo.add_argument("--port", type=port_number, default=None, help="port 1-65535 (default VALVE_HEALTH_PORT or 8000)")
     demo.add_argument("--database", default="valve_health_demo.db", help="SQLite file (recreated)")
     demo.add_argument("--max-usage-s", type=float, default=None, help="stop each stream after this much time")
     demo.add_argument("--seed", type=int, default=2015)

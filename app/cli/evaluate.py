@@ -6,7 +6,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import shutil
 import sys
 from pathlib import Path
 
@@ -40,6 +39,32 @@ def _share_of_life(v) -> str:
     return "never" if v is None else format(v, ".0%")
 
 
+def family_table(summary: dict, seed: int) -> Table:
+    """The family evaluation as a table that fits the console's width: cells wrap in narrow
+    terminals instead of running past the edge."""
+    table = Table(title=f"valve family {seed} (alpha = 0.25, window 25-90% of EOL; paper's eq. 26 in brackets)")
+    for col in ("type", "wear", "f_m", "dt s", "rad/s", "EOL h", "in_alpha", "cover90", "width",
+                "steady90", "conv.", "conv. in_alpha"):
+        table.add_column(col, justify="right", overflow="fold")
+    for r in summary["types"]:
+        p = r["paper"]
+        table.add_row(r["name"], r["wear_mode"], f"{r['moving_fraction']:.2f}", f"{r['sample_period_s']:g}",
+                      f"{r['nominal_speed_rad_s']:.2f}", f"{r['eol_true_s'] / 3600:.2f}",
+                      f"{_fmt(r['in_alpha'])} [{_fmt(p['in_alpha'])}]",
+                      f"{_fmt(r['coverage90'])} [{_fmt(p['coverage90'])}]", _fmt(r["rel_width90"]),
+                      f"{_fmt(r['steadiness90'])} [{_fmt(p['steadiness90'])}]",
+                      _share_of_life(r["convergence_fraction"]),
+                      _fmt(r["converged_in_alpha"]))
+    for label in ("worst", "median"):
+        agg = summary[label]
+        table.add_row(label, "", "", "", "", "", f"{_fmt(agg.get('in_alpha'))} [{_fmt(agg['paper'].get('in_alpha'))}]",
+                      f"{_fmt(agg.get('coverage90'))} [{_fmt(agg['paper'].get('coverage90'))}]",
+                      _fmt(agg.get("rel_width90")),
+                      f"{_fmt(agg.get('steadiness90'))} [{_fmt(agg['paper'].get('steadiness90'))}]",
+                      _share_of_life(agg.get("convergence_fraction")), _fmt(agg.get("converged_in_alpha")))
+    return table
+
+
 def cmd_family(args: argparse.Namespace, console: Console) -> int:
     from prognostics.evaluation import evaluate_family
 
@@ -59,28 +84,7 @@ def cmd_family(args: argparse.Namespace, console: Console) -> int:
         json.dump(summary, sys.stdout, indent=2)
         sys.stdout.write("\n")
         return 0
-    table = Table(title=f"valve family {args.seed} (alpha = 0.25, window 25-90% of EOL; paper's eq. 26 in brackets)")
-    for col in ("type", "wear", "f_m", "dt s", "rad/s", "EOL h", "in_alpha", "cover90", "width",
-                "steady90", "conv.", "conv. in_alpha"):
-        table.add_column(col, justify="right")
-    for r in summary["types"]:
-        p = r["paper"]
-        table.add_row(r["name"], r["wear_mode"], f"{r['moving_fraction']:.2f}", f"{r['sample_period_s']:g}",
-                      f"{r['nominal_speed_rad_s']:.2f}", f"{r['eol_true_s'] / 3600:.2f}",
-                      f"{_fmt(r['in_alpha'])} [{_fmt(p['in_alpha'])}]",
-                      f"{_fmt(r['coverage90'])} [{_fmt(p['coverage90'])}]", _fmt(r["rel_width90"]),
-                      f"{_fmt(r['steadiness90'])} [{_fmt(p['steadiness90'])}]",
-                      _share_of_life(r["convergence_fraction"]),
-                      _fmt(r["converged_in_alpha"]))
-    for label in ("worst", "median"):
-        agg = summary[label]
-        table.add_row(label, "", "", "", "", "", f"{_fmt(agg.get('in_alpha'))} [{_fmt(agg['paper'].get('in_alpha'))}]",
-                      f"{_fmt(agg.get('coverage90'))} [{_fmt(agg['paper'].get('coverage90'))}]",
-                      _fmt(agg.get("rel_width90")),
-                      f"{_fmt(agg.get('steadiness90'))} [{_fmt(agg['paper'].get('steadiness90'))}]",
-                      _share_of_life(agg.get("convergence_fraction")), _fmt(agg.get("converged_in_alpha")))
-    # the family table is wide: never squeeze it below a readable width (a narrow terminal wraps)
-    Console(width=max(shutil.get_terminal_size().columns, 150)).print(table)
+    Console().print(family_table(summary, args.seed))
     return 0
 
 
@@ -118,7 +122,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         table = Table(title=f"valve-health evaluation, {args.valve} valve (alpha = 0.25, window 25-90% of EOL)")
         for col in ("scenario", "in_alpha", "paper in_alpha", "coverage90", "rel_width90", "convergence_s",
                     "eol_true_s", "f_m true/est"):
-            table.add_column(col, justify="right")
+            table.add_column(col, justify="right", overflow="fold")
         for name, m in summary["scenarios"].items():
             table.add_row(name, f"{m['in_alpha']:.3f}", f"{m['paper']['in_alpha']:.3f}", f"{m['coverage90']:.3f}",
                           f"{m['rel_width90']:.3f}",

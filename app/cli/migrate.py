@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import argparse
 
-from app.settings import get_settings
+from app.cli.startup_checks import check_database, load_settings
 
 
 def cmd_migrate(args: argparse.Namespace) -> int:
     from app.db.migrate import downgrade, upgrade
 
-    settings = get_settings()
+    settings = load_settings()
+    check_database(settings.database_url)
     if args.downgrade:
         downgrade(settings.database_url, args.downgrade)
     else:

@@ -6,14 +6,14 @@ import argparse
 import json
 import sys
 
-from app.settings import get_settings
+from app.cli.startup_checks import check_database, load_settings
 
 
 def cmd_prune(args: argparse.Namespace) -> int:
     from app.db.engine import Database
     from app.services.retention import RetentionPolicy, prune
 
-    settings = get_settings()
+    settings = load_settings()
     days = args.days if args.days is not None else settings.raw_retention_days
     if days is None:
         print("valve-health prune: no retention period: set VALVE_HEALTH_RAW_RETENTION_DAYS or pass --days",
@@ -21,6 +21,7 @@ def cmd_prune(args: argparse.Namespace) -> int:
         return 2
     policy = RetentionPolicy(days=days, max_batches=args.max_batches or settings.prune_max_batches,
                              interval_s=settings.prune_interval_s)
+    check_database(settings.database_url)
     db = Database.from_url(settings.database_url, sqlite_busy_timeout_ms=settings.sqlite_busy_timeout_ms)
     try:
         report = prune(db, policy=policy)

@@ -6,7 +6,7 @@ import argparse
 import signal
 import threading
 
-from app.settings import get_settings
+from app.cli.startup_checks import check_database, load_settings
 
 
 def cmd_worker(args: argparse.Namespace) -> int:
@@ -14,7 +14,8 @@ def cmd_worker(args: argparse.Namespace) -> int:
     from app.services.retention import RetentionPolicy
     from app.worker import run_forever
 
-    settings = get_settings()
+    settings = load_settings()
+    check_database(settings.database_url)
     db = Database.from_settings(settings)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):

@@ -1,6 +1,6 @@
 """The prognosis as the API returns it: the wire form of the library's ``Prognosis``
-(``prognosis_document``) plus valve_id and model_version. Non-finite numbers (e.g. an
-unbounded RUL) are sent as null."""
+(``prognosis_document``) plus valve_id and model_version. Non-finite numbers and RUL figures
+that rest on draws which never reach end of life are sent as null, with the reason."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import math
 from typing import Any
 
 from prognostics import Prognosis as LibraryPrognosis
-from prognostics.rul import Summary
+from prognostics.rul import N_DRAWS, Summary
 from pydantic import BaseModel, ConfigDict, Field
 
 
@@ -20,10 +20,58 @@ def _finite_summary(s: Summary) -> dict[str, float | None]:
     return {k: _finite(v) for k, v in s.as_dict().items()}
 
 
-def prognosis_document(p: LibraryPrognosis) -> dict[str, Any]:
-    """The JSON-ready wire form of a library prognosis: plain floats, non-finite numbers as
-    None, ``trend_slope`` as ``wear_trend_slope`` and the mean/std pairs as objects."""
+SUMMARY_LEVELS = {"p05": 0.05, "p10": 0.10, "p50": 0.50, "p95": 0.95}
+
+
+def _bounded_summary(s: Summary, unbounded_fraction: float, cap_s: float) -> dict[str, float | None]:
+    """A RUL or EOL summary (eqs. 20-21) with every figure that rests on a capped draw as None:
+    the mean as soon as any draw is unbounded, a percentile whose order statistics (or the one
+    it interpolates towards) fall in the capped share at the top, and anything at the cap."""
+    # the capped draws are the top unbounded_fraction of the sorted draws; a percentile at level
+    # q interpolates the order statistics at q (n - 1) and the next one
+    reach = 1.0 - unbounded_fraction - 1.0 / N_DRAWS
+    out = _finite_summary(s)
+    for key, value in out.items():
+        capped = value is not None and value >= cap_s
+        if capped or (unbounded_fraction > 0 and (key == "mean" or SUMMARY_LEVELS[key] >= reach)):
+            out[key] = None
+    return out
+
+
+def _full_motion_summary(s: Summary, unbounded_fraction: float, cap_s: float) -> dict[str, float | None]:
+    """RUL at full motion: its draws reach the cap only where the usage-corrected ones do, but
+    how many is not reported, so a percentile is None at the cap and the mean when it lies
+    above the p95 (the capped draws' weight)."""
+    out = _finite_summary(s)
+    for key, value in out.items():
+        if value is not None and value >= cap_s:
+            out[key] = None
+    if unbounded_fraction > 0 and (out["p95"] is None or out["mean"] is None or out["mean"] > out["p95"]):
+        out["mean"] = None
+    return out
+
+
+def unbounded_reason(p: LibraryPrognosis) -> str | None:
+    """Why some RUL figures are null, or None when every draw reaches end of life."""
+    if not p.unbounded_fraction > 0:
+        return None
+    share = f"{p.unbounded_fraction:.0%} of the RUL draws never reach end of life"
+    if not p.moving_fraction.mean >= 0.01:
+        return f"{share}: the valve has hardly moved, so its usage barely wears it"
+    if p.status == "learning":
+        return f"{share}: the wear rate is still being learned and may be too small to end the life"
+    if p.trend_slope < 0:
+        return f"{share}: the learned wear trend slows wear enough to stop it before end of life"
+    return f"{share}: the wear rate is too small to reach end of life"
+
+
+def prognosis_document(p: LibraryPrognosis, *, rul_cap_s: float) -> dict[str, Any]:
+    """The JSON-ready wire form of a library prognosis: plain floats, non-finite numbers and
+    RUL/EOL figures resting on capped draws (``rul_cap_s``, the tuning's) as None with
+    ``rul_unbounded_reason``, ``trend_slope`` as ``wear_trend_slope`` and the mean/std pairs
+    as objects."""
     mf, ms = p.moving_fraction, p.motion_share
+    u = p.unbounded_fraction if math.isfinite(p.unbounded_fraction) else 1.0
     return {
         "samples": p.samples, "usage_time_s": _finite(p.usage_time_s), "last_t": _finite(p.last_t),
         "friction": {"mean": _finite(p.friction_mean), "std": _finite(p.friction_std)},
@@ -32,8 +80,10 @@ def prognosis_document(p: LibraryPrognosis) -> dict[str, Any]:
         "motion_share": {"mean": _finite(ms.mean), "p05": _finite(ms.p05), "p95": _finite(ms.p95)},
         "steady_speed": {"mean": _finite(p.steady_speed_mean), "std": _finite(p.steady_speed_std)},
         "stroke_time_s": _finite(p.stroke_time_s), "max_stroke_time_s": _finite(p.max_stroke_time_s),
-        "rul_s": _finite_summary(p.rul_s), "rul_full_motion_s": _finite_summary(p.rul_full_motion_s),
-        "eol_usage_s": _finite_summary(p.eol_usage_s), "converged": p.converged,
+        "rul_s": _bounded_summary(p.rul_s, u, rul_cap_s),
+        "rul_full_motion_s": _full_motion_summary(p.rul_full_motion_s, u, rul_cap_s),
+        "eol_usage_s": _bounded_summary(p.eol_usage_s, u, p.usage_time_s + rul_cap_s),
+        "rul_unbounded_reason": unbounded_reason(p), "converged": p.converged,
         "converged_usage_s": _finite(p.converged_usage_s), "status": p.status,
         "in_domain": p.in_domain, "unbounded_fraction": _finite(p.unbounded_fraction),
         "wear_trend_slope": _finite(p.trend_slope),
@@ -96,7 +146,11 @@ class Prognosis(BaseModel):
     status: str = Field(description="no_data | learning (RUL served, not yet usable) | tracking | end_of_life")
     in_domain: bool | None = None
     unbounded_fraction: float | None = Field(
-        None, description="share of RUL draws that never reach end of life (a learned trend that stops wear; capped RUL)")
+        None, description="share of RUL draws that never reach end of life (a wear rate still unknown or a "
+                          "learned trend that stops wear); the RUL/EOL mean and the percentiles these "
+                          "draws reach are null")
+    rul_unbounded_reason: str | None = Field(
+        None, description="why some RUL/EOL figures are null; null when every draw reaches end of life")
     wear_trend_slope: float | None = Field(
         None, description="learned change of the wear rate with friction, dw_b/db (0: constant wear rate, eq. 26)")
 

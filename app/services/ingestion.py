@@ -136,7 +136,7 @@ def _filter_and_predict(valves: dict[str, _Valve], executor: Executor | None) ->
             current[id(v)] = result.estimate
             v.computed.append((result.estimate, {
                 "valve_id": v.row.valve_id, "model_version": v.model_version,
-                "surrogate_version": v.surrogate_version, **prognosis_document(prognosis),
+                "surrogate_version": v.surrogate_version, **prognosis_document(prognosis, rul_cap_s=v.tuning.rul_cap_s),
             }))
 
 

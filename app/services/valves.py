@@ -47,6 +47,14 @@ def put_valve(db: Database, *, valve_id: str, model_id: str, label: str | None,
         raise Conflict(f"valve {valve_id!r} was registered concurrently; retry the request") from exc
 
 
+def get_valve(db: Database, *, valve_id: str) -> dict[str, Any]:
+    with db.read() as session:
+        valve = valves_repo.get(session, valve_id)
+        if valve is None:
+            raise NotFound(f"valve {valve_id!r} is not registered", loc=("path", "valve_id"))
+        return _view(valve)
+
+
 def list_valves(db: Database, *, site: str | None, sort: str, limit: int, offset: int) -> dict[str, Any]:
     if sort not in SORTS:
         raise InvalidInput(f"sort must be one of {', '.join(SORTS)}, was {sort!r}", loc=("query", "sort"))

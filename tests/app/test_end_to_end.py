@@ -34,7 +34,7 @@ def test_valve_streamed_to_eol_matches_library(registered, db):
         response = registered.post(f"{API}/telemetry", json={"batches": [body]})
         assert response.status_code == 200, response.text
         estimate = ingest(params, tuning, estimate, t[sl], tel.command_ma[sl], tel.position_deg[sl]).estimate
-        expected.append(prognosis_document(predict(params, tuning, fit, estimate)))
+        expected.append(prognosis_document(predict(params, tuning, fit, estimate), rul_cap_s=tuning.rul_cap_s))
 
     history = registered.get(f"{API}/valves/v1/history", params={"limit": 10_000}).json()["items"]
     assert len(history) == len(expected)

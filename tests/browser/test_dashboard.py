@@ -7,6 +7,10 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
+
+import httpx
+import pytest
 
 # counts the pixels of a canvas within 40 (per channel) of an rgb colour: is a series drawn?
 COUNT_PIXELS = """([selector, r, g, b]) => {
@@ -118,3 +122,66 @@ def test_sign_in_form(page, server, screenshot):
     assert form.is_hidden()
     page.click("#sign-out")
     form.wait_for(state="visible")
+
+
+def test_sort_arrow_marks_the_sorted_column(page, server, telemetry):
+    for valve_id, n in (("a1", 600), ("a2", 300), ("b1", 900)):
+        telemetry.post(server, valve_id, n=n)
+    page.goto(f"{server.url}/?token=rd")
+    page.wait_for_function("document.querySelectorAll('#fleet-table tbody tr').length === 3")
+    # the default order (urgency) is no single column: no arrow, the toolbar says it
+    assert page.locator("#fleet-table th.sorted").count() == 0
+    assert page.locator("#sort-order").inner_text().startswith("most urgent first")
+    page.click("#fleet-table th[data-sort=rul_p50]")
+    sorted_th = page.locator("#fleet-table th.sorted")
+    assert sorted_th.count() == 1 and sorted_th.get_attribute("data-sort") == "rul_p50"
+    assert sorted_th.get_attribute("data-dir") == "asc"
+    p50 = [float(_rows(page).nth(i).locator("td[data-col=rul]").inner_text()) for i in range(3)]
+    assert p50 == sorted(p50)
+    page.click("#fleet-table th[data-sort=rul_p50]")
+    assert sorted_th.get_attribute("data-dir") == "desc"
+    assert [float(_rows(page).nth(i).locator("td[data-col=rul]").inner_text()) for i in range(3)] == sorted(p50)[::-1]
+    page.click("#sort-urgency")
+    assert page.locator("#fleet-table th.sorted").count() == 0
+
+
+def test_histogram_bins_every_valve_on_nice_edges(page, server, telemetry):
+    for valve_id, n in (("a1", 600), ("a2", 300), ("b1", 900)):
+        telemetry.post(server, valve_id, n=n)
+    page.goto(f"{server.url}/?token=rd")
+    page.wait_for_function("document.querySelectorAll('#fleet-table tbody tr').length === 3")
+    page.wait_for_function(f"{_pixels('#rul-histogram', (47, 111, 173))} > 30")  # bars are drawn
+    bins = json.loads(page.locator("#rul-histogram").get_attribute("data-bins"))
+    p50_h = [httpx.get(f"{server.url}/api/v1/valves/{v}", headers={"Authorization": "Bearer rd"}).json()
+             ["prognosis"]["rul_s"]["p50"] / 3600 for v in ("a1", "a2", "b1")]
+    width, edges, counts = bins["width"], bins["edges"], bins["counts"]
+    assert edges == [pytest.approx(i * width) for i in range(len(counts) + 1)]
+    mantissa = width / 10 ** math.floor(math.log10(width))
+    assert min(abs(mantissa - m) for m in (1, 2, 2.5, 5, 10)) < 1e-9  # a nice step
+    assert 1 <= len(counts) <= 8 and sum(counts) == 3 and bins["unbounded"] == 0
+    expected = [0] * len(counts)
+    for h in p50_h:
+        expected[min(int(h // width), len(counts) - 1)] += 1
+    assert counts == expected
+    assert edges[-1] >= min(max(p50_h), 2 * sorted(p50_h)[1]) - 1e-9  # the range covers the fleet (clipped at 2x p90)
+
+
+def test_api_docs_render_without_internet(browser, server):
+    context = browser.new_context()
+    outside: list[str] = []
+
+    def only_the_server(route):
+        if route.request.url.startswith(server.url):
+            route.continue_()
+        else:
+            outside.append(route.request.url)
+            route.abort()
+
+    context.route("**/*", only_the_server)
+    tab = context.new_page()
+    tab.goto(f"{server.url}/docs")
+    tab.wait_for_selector(".swagger-ui .opblock-summary-path", timeout=15_000)
+    paths = tab.locator(".opblock-summary-path").all_inner_texts()
+    assert "/api/v1/valves/{valve_id}" in [p.replace("\u200b", "") for p in paths]
+    assert outside == []
+    context.close()

@@ -25,6 +25,11 @@ def put_valve(valve_id: ValveId, body: ValveIn, _: AdminAccess, db: DbDep, respo
     return view
 
 
+@router.get("/{valve_id}", response_model=ValveOut)
+def get_valve(valve_id: ValveId, _: ReadAccess, db: DbDep) -> dict:
+    return service.get_valve(db, valve_id=valve_id)
+
+
 @router.get("", response_model=ValvePage)
 def list_valves(
     _: ReadAccess, db: DbDep,

@@ -22,7 +22,7 @@ def _library_prognosis(batches, surrogate):
     estimate = initial_estimate(params, tuning)
     for b in batches:
         estimate = ingest(params, tuning, estimate, b.t, b.command_ma, b.position_deg).estimate
-    return prognosis_document(predict(params, tuning, surrogate, estimate))
+    return prognosis_document(predict(params, tuning, surrogate, estimate), rul_cap_s=tuning.rul_cap_s)
 
 
 def _serving_fit(db, model_id="m1"):

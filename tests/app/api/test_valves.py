@@ -169,3 +169,26 @@ def test_fleet_page_comes_off_an_index(db, sort, site):
     with db.engine.connect() as conn:
         plan = " | ".join(row[-1] for row in conn.exec_driver_sql(f"EXPLAIN QUERY PLAN {statement}", parameters))
     assert "USING INDEX" in plan and "TEMP B-TREE" not in plan, plan
+
+
+def test_get_one_valve(fleet):
+    listed = {i["valve_id"]: i for i in fleet.get(f"{API}/valves").json()["items"]}
+    for valve_id in ("v1", "v5"):
+        response = fleet.get(f"{API}/valves/{valve_id}")
+        assert response.status_code == 200
+        assert response.json() == listed[valve_id]
+    missing = fleet.get(f"{API}/valves/ghost")
+    assert missing.status_code == 404
+    assert missing.json()["detail"][0] == {"msg": "valve 'ghost' is not registered", "type": "not_found",
+                                           "loc": ["path", "valve_id"]}
+
+
+def test_a_valve_that_has_not_moved_has_no_capped_rul(registered, samples):
+    still = samples.slice(0, 600)
+    body = {"t": still.t.tolist(), "command_ma": [12.0] * 600, "position_deg": [45.0] * 600}
+    prognosis = registered.post(f"{API}/valves/v1/telemetry", json=body).json()["prognosis"]
+    assert prognosis["unbounded_fraction"] > 0.5
+    assert prognosis["rul_s"]["p50"] is None and prognosis["rul_s"]["mean"] is None
+    assert prognosis["rul_unbounded_reason"].endswith("the valve has hardly moved, so its usage barely wears it")
+    item = registered.get(f"{API}/valves/v1").json()
+    assert item["prognosis"]["rul_s"]["p50"] is None

@@ -1,6 +1,7 @@
 // The fleet page: one row per valve, most urgent first, updated live from /api/v1/ws.
 
-import { age, el, finite, fixedHours, hours, num, pct, STALE_AFTER_S, STATUS_LABEL } from "./format.js";
+import { age, el, finite, fixedHours, hours, niceStep, num, pct, rulHours, STALE_AFTER_S, STATUS_LABEL }
+  from "./format.js";
 import { api, liveStream, setLiveState, startPage } from "./session.js";
 
 const STATUS_RANK = { end_of_life: 0, tracking: 1, learning: 2, no_data: 3 };
@@ -27,6 +28,7 @@ const SORTS = {
   valve_id: (item) => item.valve_id,
   site: (item) => item.site ?? null,
   status: (item) => STATUS_RANK[item.prognosis?.status ?? "no_data"] ?? 3,
+  rul_p50: rulP50,
   rul_p05: rulP05,
   moving: (item) => finite(item.prognosis?.moving_fraction?.mean),
   stroke: (item) => {
@@ -68,9 +70,10 @@ function row(item) {
                                                        title: item.label ?? "" }, item.valve_id)),
     el("td", { dataset: { col: "site" } }, item.site ?? "–"),
     el("td", { dataset: { col: "status" } }, el("span", { class: `badge ${status}` }, STATUS_LABEL[status] ?? status)),
-    el("td", { class: "num strong", dataset: { col: "rul" } }, fixedHours(rulP50(item))),
-    el("td", { class: "num", dataset: { col: "band" } },
-       p ? `${fixedHours(finite(p.rul_s?.p05))} – ${fixedHours(finite(p.rul_s?.p95))}` : "–"),
+    el("td", { class: "num strong", dataset: { col: "rul" }, title: p?.rul_unbounded_reason ?? null },
+       rulHours(p, "p50")),
+    el("td", { class: "num", dataset: { col: "band" }, title: p?.rul_unbounded_reason ?? null },
+       p ? `${rulHours(p, "p05")} – ${rulHours(p, "p95")}` : "–"),
     el("td", { class: "num", dataset: { col: "moving" } }, pct(p?.moving_fraction?.mean)),
     strokeCell(p),
     el("td", { class: `num${stale ? " stale" : ""}`, dataset: { col: "age" } }, age(seconds)),
@@ -87,10 +90,15 @@ function render() {
   const items = visible();
   const body = document.querySelector("#fleet-table tbody");
   body.replaceChildren(...items.map(row));
+  // the arrow marks the column sorted by; the default urgency order is no single column
   for (const th of document.querySelectorAll("#fleet-table th")) {
     th.classList.toggle("sorted", th.dataset.sort === sortKey);
     th.dataset.dir = th.dataset.sort === sortKey ? (sortDir > 0 ? "asc" : "desc") : "";
   }
+  const order = document.getElementById("sort-order");
+  order.textContent = sortKey === "urgency" ? "most urgent first: end of life, then the lowest RUL p05"
+    : `sorted by ${document.querySelector(`#fleet-table th[data-sort=${sortKey}]`).textContent}`;
+  document.getElementById("sort-urgency").hidden = sortKey === "urgency";
   const eol = items.filter((v) => v.prognosis?.status === "end_of_life").length;
   document.getElementById("fleet-count").textContent =
     `${items.length} valve${items.length === 1 ? "" : "s"}${eol ? `, ${eol} at end of life` : ""}`;
@@ -103,34 +111,54 @@ function scheduleRender() {
   setTimeout(() => requestAnimationFrame(render), 200); // coalesce bursts of live updates
 }
 
-function histogramData(items) {
-  const values = items.map((v) => hours(rulP50(v))).filter((v) => v !== null);
-  if (!values.length) return [[0], [0]];
-  const max = Math.max(...values) || 1;
-  const bins = Math.min(12, Math.max(4, Math.ceil(Math.sqrt(values.length)) * 2));
-  const width = max / bins;
+const HISTOGRAM_BINS = 8; // about; the bin width is a nice number of hours
+
+/** Bins of the valves' RUL p50 (usage h) from 0 to a clipped upper end: a few valves far above
+ * the rest (a nearly new valve, a wear rate still being learned) go into the last bin instead
+ * of stretching the axis. Valves whose p50 is unbounded are counted apart. */
+function histogramBins(items) {
+  const values = items.map((v) => hours(rulP50(v))).filter((v) => v !== null).sort((a, b) => a - b);
+  const unbounded = items.filter((v) => v.prognosis && rulP50(v) === null && v.prognosis.rul_unbounded_reason).length;
+  const max = values.length ? values[values.length - 1] : 0;
+  const p90 = values.length ? values[Math.floor(0.9 * (values.length - 1))] : 0;
+  const top = Math.min(max, p90 > 0 ? 2 * p90 : max) || 1;
+  const width = niceStep(top / HISTOGRAM_BINS);
+  const bins = Math.max(1, Math.ceil(top / width - 1e-9));
   const counts = new Array(bins).fill(0);
   for (const v of values) counts[Math.min(bins - 1, Math.floor(v / width))] += 1;
-  return [counts.map((_, i) => (i + 0.5) * width), counts];
+  const overflow = values.filter((v) => v >= bins * width).length;
+  return { width, counts, edges: counts.map((_, i) => i * width).concat(bins * width), overflow, unbounded };
 }
 
+let shownBins = { edges: [0, 1], digits: 0 }; // what the histogram's axis ticks at
+
 function updateHistogram(items) {
-  const data = histogramData(items);
+  const bins = histogramBins(items);
+  const data = [bins.counts.map((_, i) => (i + 0.5) * bins.width), bins.counts];
   const box = document.getElementById("rul-histogram");
+  box.dataset.bins = JSON.stringify(bins);
+  const last = fixedHours(bins.edges[bins.edges.length - 1] * 3600);
+  document.getElementById("histogram-note").textContent = [
+    bins.overflow ? `${bins.overflow} above ${last} h in the last bar` : "",
+    bins.unbounded ? `${bins.unbounded} unbounded (wear rate still being learned)` : "",
+  ].filter(Boolean).join("; ");
+  const digits = (String(Number(bins.width.toPrecision(3))).split(".")[1] ?? "").length;
+  shownBins = { edges: bins.edges, digits };
   if (!histogram) {
     histogram = new uPlot({
       width: box.clientWidth || 600, height: 150,
-      scales: { x: { time: false, range: (u, lo, hi) => [0, hi + (u.data[0][0] || 0.5)] },
+      scales: { x: { time: false, range: () => [0, shownBins.edges.at(-1)] },
                 y: { range: (u, lo, hi) => [0, Math.max(1, hi)] } },
-      axes: [{ label: "RUL p50, usage h" }, { label: "valves", size: 50 }],
+      axes: [{ label: "RUL p50, usage h", splits: () => shownBins.edges,
+               values: (u, ticks) => ticks.map((t) => t.toFixed(shownBins.digits)) },
+             { label: "valves", size: 50, values: (u, ticks) => ticks.map((t) => (Number.isInteger(t) ? t : "")) }],
       legend: { show: false }, cursor: { show: false },
       series: [{}, { label: "valves", fill: "rgba(47, 111, 173, 0.55)", stroke: "#2f6fad",
-                     paths: uPlot.paths.bars({ size: [0.9, 80] }), points: { show: false } }],
-    }, data, box);
+                     paths: uPlot.paths.bars({ size: [0.92, Infinity] }), points: { show: false } }],
+    }, [[], []], box);
     window.addEventListener("resize", () => histogram.setSize({ width: box.clientWidth, height: 150 }));
-  } else {
-    histogram.setData(data);
   }
+  histogram.setData(data);
 }
 
 function updateSites() {
@@ -189,6 +217,11 @@ async function main() {
       render();
     });
   }
+  document.getElementById("sort-urgency").addEventListener("click", () => {
+    sortKey = "urgency";
+    sortDir = 1;
+    render();
+  });
   document.getElementById("site-filter").addEventListener("change", (event) => {
     siteFilter = event.target.value;
     render();

@@ -23,6 +23,21 @@ export function fixedHours(seconds) {
   if (h === null || !Number.isFinite(h)) return "–";
   return h.toFixed(h < 10 ? 2 : h < 100 ? 1 : 0);
 }
+/** A RUL percentile of a prognosis in usage hours; "unbounded" where the draws it rests on never
+ * reach end of life (the API sends those as null with rul_unbounded_reason). */
+export function rulHours(prognosis, key) {
+  const value = finite(prognosis?.rul_s?.[key]);
+  if (value === null && prognosis?.rul_unbounded_reason) return "unbounded";
+  return fixedHours(value);
+}
+
+/** A "nice" step (1, 2, 2.5 or 5 times a power of ten) of at least ``raw``. */
+export function niceStep(raw) {
+  if (!(raw > 0)) return 1;
+  const power = 10 ** Math.floor(Math.log10(raw));
+  return [1, 2, 2.5, 5, 10].map((m) => m * power).find((s) => s >= raw * (1 - 1e-9));
+}
+
 export const pct = (fraction) => (Number.isFinite(fraction) ? `${Math.round(fraction * 100)}%` : "–");
 
 export function age(seconds) {

@@ -2,7 +2,7 @@
 // against the command, the last day per minute (rollups where raw samples were pruned), a
 // usage-range selection and a CSV export; appended to live.
 
-import { age, el, finite, fixedHours, hours, num, pct, STALE_AFTER_S, STATUS_LABEL } from "./format.js";
+import { age, el, finite, fixedHours, hours, num, pct, rulHours, STALE_AFTER_S, STATUS_LABEL } from "./format.js";
 import { api, liveStream, setLiveState, startPage } from "./session.js";
 
 const valveId = decodeURIComponent(window.location.pathname.replace(/\/+$/, "").split("/").pop());
@@ -43,12 +43,20 @@ function syncX(u, key) {
   syncing = false;
 }
 
-function bandChart(id, { label, color, fill, yLabel, digits = 3, lowLabel = "−2σ", highLabel = "+2σ" }) {
+/** The RUL chart's y range: from 0 to twice the largest p50 shown, so a p95 far out (or a
+ * prediction from before the wear rate was learned) does not flatten the rest. */
+function rulRange(u, lo, hi) {
+  const p50 = u.data[1].filter((v) => v !== null && v !== undefined);
+  const top = p50.length ? 2 * Math.max(...p50) : hi;
+  return [0, Math.max(Math.min(hi, top), 1e-3)];
+}
+
+function bandChart(id, { label, color, fill, yLabel, digits = 3, lowLabel = "−2σ", highLabel = "+2σ", yRange }) {
   const box = document.getElementById(id);
   const edge = { stroke: color, width: 1, dash: [4, 3], points: { show: false } };
   const u = new uPlot({
     width: box.clientWidth || 500, height: CHART_HEIGHT,
-    scales: { x: { time: false } },
+    scales: { x: { time: false }, ...(yRange ? { y: { range: yRange } } : {}) },
     cursor: { sync: { key: "usage" } },
     axes: [{ label: "usage time, h" }, { label: yLabel, size: 70, values: (_, ticks) => ticks.map((t) => num(t, digits)) }],
     series: [
@@ -132,13 +140,12 @@ function summary() {
   const lastT = p?.last_t ?? valve?.last_t;
   const seconds = lastT ? Date.now() / 1000 - lastT : null;
   const fact = (name, value, extra = {}) => el("div", { class: "fact", ...extra }, el("span", {}, name), el("strong", {}, value));
-  const rul = p?.rul_s ?? {};
   document.getElementById("summary").replaceChildren(
     el("div", { class: "fact" }, el("span", {}, valve?.label ?? ""),
        el("strong", {}, el("span", { class: `badge ${status}`, dataset: { col: "status" } }, STATUS_LABEL[status] ?? status))),
     fact("site", valve?.site ?? "–"),
-    fact("RUL p50 (usage h)", fixedHours(finite(rul.p50))),
-    fact("p05–p95 (h)", `${fixedHours(finite(rul.p05))} – ${fixedHours(finite(rul.p95))}`),
+    fact("RUL p50 (usage h)", rulHours(p, "p50"), { title: p?.rul_unbounded_reason ?? null }),
+    fact("p05–p95 (h)", `${rulHours(p, "p05")} – ${rulHours(p, "p95")}`, { title: p?.rul_unbounded_reason ?? null }),
     fact("usage (h)", fixedHours(p?.usage_time_s)),
     fact("moving", pct(p?.moving_fraction?.mean)),
     fact("90° stroke / limit", p && Number.isFinite(p.stroke_time_s)
@@ -240,7 +247,7 @@ async function main() {
   bandChart("chart-friction", { label: "b", color: "#b5462f", fill: "rgba(181, 70, 47, 0.15)", yLabel: "b" });
   bandChart("chart-wear", { label: "w_b", color: "#7a4fb0", fill: "rgba(122, 79, 176, 0.15)", yLabel: "w_b" });
   bandChart("chart-rul", { label: "RUL p50", color: "#d97a00", fill: "rgba(217, 122, 0, 0.18)", yLabel: "h", digits: 2,
-                           lowLabel: "p05", highLabel: "p95" });
+                           lowLabel: "p05", highLabel: "p95", yRange: rulRange });
   bandChart("chart-fm", { label: "f_m", color: "#2f8f5b", fill: "rgba(47, 143, 91, 0.18)", yLabel: "f_m", digits: 2,
                           lowLabel: "p05", highLabel: "p95" });
   traceChart();
