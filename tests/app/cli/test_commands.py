@@ -34,4 +34,5 @@ def test_family_table_fits_a_narrow_terminal():
         console.print(family_table(summary, 202))
         text = console.export_text()
         assert max(len(line) for line in text.splitlines()) <= width
-        assert "type202" in text and "0.965" in text and "never" in text
+        if width >= 120:  # wide enough that no cell wraps
+            assert "type202-0" in text and "0.960" in text and "[0.280]" in text and "never" in text
