@@ -11,7 +11,7 @@ from fastapi_offline import FastAPIOffline
 
 from app.api import errors
 from app.api.blocking import make_executor, make_prognostics_executor
-from app.api.routes import dashboard_data, health, maintenance, models, telemetry, valves, ws
+from app.api.routes import dashboard_data, health, maintenance, models, scorecard, telemetry, valves, ws
 from app.dashboard import install as install_dashboard
 from app.db.checkpointer import WalCheckpointer
 from app.db.engine import Database
@@ -77,7 +77,7 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
     app.state.settings = settings
     errors.register(app)
     app.include_router(health.router)
-    for router in (models.router, valves.router, telemetry.router, maintenance.router,
+    for router in (models.router, valves.router, telemetry.router, maintenance.router, scorecard.router,
                    dashboard_data.router, ws.router):
         app.include_router(router, prefix=API_PREFIX)
     install_dashboard(app)

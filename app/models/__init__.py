@@ -1,8 +1,10 @@
 """SQLAlchemy ORM models, one module per aggregate; importing this package registers them all."""
 
 from app.models.job import RefitJob
+from app.models.maintenance import MaintenanceEvent, ValveLife
 from app.models.telemetry import PrognosisSnapshot, TelemetryBatch, TelemetryRollup
 from app.models.valve import Valve
 from app.models.valve_model import Surrogate, ValveModel
 
-__all__ = ["PrognosisSnapshot", "RefitJob", "Surrogate", "TelemetryBatch", "TelemetryRollup", "Valve", "ValveModel"]
+__all__ = ["MaintenanceEvent", "PrognosisSnapshot", "RefitJob", "Surrogate", "TelemetryBatch", "TelemetryRollup",
+           "Valve", "ValveLife", "ValveModel"]

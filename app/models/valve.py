@@ -29,7 +29,9 @@ class Valve(Base):
     label: Mapped[str | None] = mapped_column(String(200))
     site: Mapped[str | None] = mapped_column(String(100))
 
-    # ValveEstimate.to_dict(); None until the first batch
+    # 1 for the first; a replacement or repair starts the next (app/models/maintenance.py)
+    life: Mapped[int] = mapped_column(Integer, nullable=False, default=1, server_default="1")
+    # ValveEstimate.to_dict() of this life; None until its first batch
     estimate: Mapped[dict[str, Any] | None] = mapped_column(JsonType)
     samples: Mapped[int] = mapped_column(BigInteger, nullable=False, default=0)
     batches: Mapped[int] = mapped_column(Integer, nullable=False, default=0)

@@ -43,9 +43,11 @@ def insert_snapshots(session: Session, rows: Sequence[dict[str, Any]]) -> None:
     _insert(session, PrognosisSnapshot.__table__, rows)
 
 
-def snapshots(session: Session, valve_id: str, *, since: float | None,
-              limit: int) -> list[PrognosisSnapshot]:
+def snapshots(session: Session, valve_id: str, *, since: float | None, limit: int,
+              life: int | None = None) -> list[PrognosisSnapshot]:
     stmt = select(PrognosisSnapshot).where(PrognosisSnapshot.valve_id == valve_id)
+    if life is not None:
+        stmt = stmt.where(PrognosisSnapshot.life == life)
     if since is not None:
         stmt = stmt.where(PrognosisSnapshot.last_t > since)
     return list(session.scalars(stmt.order_by(PrognosisSnapshot.last_t).limit(limit)))

@@ -64,7 +64,7 @@ def lock_states(session: Session, valve_ids: Iterable[str]) -> dict[str, Any]:
 
     def build():
         v = Valve.__table__.c
-        return (select(v.valve_id, v.model_id, v.site, v.last_t, v.estimate, v.prognosis, v.batches)
+        return (select(v.valve_id, v.model_id, v.site, v.last_t, v.estimate, v.prognosis, v.batches, v.life)
                 .where(v.valve_id.in_([bindparam(f"id_{i}") for i in range(len(ids))]))
                 .order_by(v.valve_id).with_for_update())
 
@@ -92,7 +92,7 @@ def save_states(session: Session, rows: list[dict[str, Any]]) -> None:
 def add(session: Session, *, valve_id: str, model_id: str, label: str | None, site: str | None) -> Valve:
     now = utcnow()
     row = Valve(valve_id=valve_id, model_id=model_id, label=label, site=site, samples=0,
-                batches=0, usage_time_s=0.0, created_at=now, updated_at=now)
+                batches=0, usage_time_s=0.0, life=1, created_at=now, updated_at=now)
     session.add(row)
     session.flush()
     return row

@@ -12,6 +12,7 @@ class FleetItem(BaseModel):
     model_id: str
     label: str | None
     site: str | None
+    life: int
     last_t: float | None
     prognosis: Prognosis | None
 

@@ -122,8 +122,9 @@ class Prognosis(BaseModel):
     model_version: int
     surrogate_version: int | None = Field(
         None, description="model version whose surrogate produced the RUL; null: direct simulation")
-    samples: int
-    usage_time_s: float
+    life: int = Field(1, description="the valve's life this prognosis belongs to (1 for the first)")
+    samples: int = Field(description="samples of this life")
+    usage_time_s: float = Field(description="usage time of this life, s")
     last_t: float | None
     friction: MeanStd
     wear_rate: MeanStd
@@ -160,6 +161,7 @@ class Snapshot(BaseModel):
     usage_time_s: float
     samples: int
     model_version: int
+    life: int
     prognosis: Prognosis
 
 

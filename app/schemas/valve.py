@@ -37,11 +37,12 @@ class ValveOut(BaseModel):
     model_id: str
     label: str | None
     site: str | None
-    samples: int
+    life: int = Field(description="1 for the first; a replacement or repair starts the next")
+    samples: int = Field(description="samples of this life")
     batches: int
-    usage_time_s: float
+    usage_time_s: float = Field(description="usage time of this life, s")
     last_t: float | None
-    prognosis: PrognosisSummary | None = Field(description="null until the first batch")
+    prognosis: PrognosisSummary | None = Field(description="null until the first batch of this life")
     created_at: datetime
     updated_at: datetime
 

@@ -23,7 +23,7 @@ def fleet_prognoses(db: Database, *, site: str | None, limit: int, offset: int) 
         rows, total = valves_repo.list_page(session, site=site, sort="rul", limit=limit, offset=offset,
                                             with_prognosis=True)
         items = [{"valve_id": v.valve_id, "model_id": v.model_id, "label": v.label, "site": v.site,
-                  "last_t": v.last_t, "prognosis": v.prognosis} for v in rows]
+                  "life": v.life, "last_t": v.last_t, "prognosis": v.prognosis} for v in rows]
     return {"items": items, "total": total, "limit": limit, "offset": offset}
 
 

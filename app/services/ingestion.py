@@ -136,7 +136,8 @@ def _filter_and_predict(valves: dict[str, _Valve], executor: Executor | None) ->
             current[id(v)] = result.estimate
             v.computed.append((result.estimate, {
                 "valve_id": v.row.valve_id, "model_version": v.model_version,
-                "surrogate_version": v.surrogate_version, **prognosis_document(prognosis, rul_cap_s=v.tuning.rul_cap_s),
+                "surrogate_version": v.surrogate_version, "life": v.row.life,
+                **prognosis_document(prognosis, rul_cap_s=v.tuning.rul_cap_s),
             }))
 
 
@@ -163,7 +164,7 @@ def _rows(plan: Plan, valves: dict[str, _Valve], now: datetime) -> tuple[list, l
         snapshot_rows.append({
             "valve_id": b.valve_id, "last_t": float(b.t_s[-1]),
             "usage_time_s": float(estimate.usage_time_s),
-            "samples": int(estimate.samples), "model_version": v.model_version,
+            "samples": int(estimate.samples), "model_version": v.model_version, "life": v.row.life,
             "rul_p50_s": (prognosis.get("rul_s") or {}).get("p50"), "prognosis": prognosis,
             "created_at": now,
         })

@@ -9,6 +9,7 @@ from sqlalchemy.exc import IntegrityError
 from app.db.engine import Database
 from app.errors import Conflict, InvalidInput, NotFound
 from app.models.types import utcnow
+from app.repositories import maintenance as maintenance_repo
 from app.repositories import telemetry as telemetry_repo
 from app.repositories import valve_models as models_repo
 from app.repositories import valves as valves_repo
@@ -20,7 +21,7 @@ SORTS = tuple(sorted({*valves_repo.SORT_COLUMNS, *(f"-{k}" for k in valves_repo.
 def _view(valve: Any) -> dict[str, Any]:
     """A valve (entity or listing row) as the API shows it."""
     return {"valve_id": valve.valve_id, "model_id": valve.model_id, "label": valve.label,
-            "site": valve.site, "samples": valve.samples, "batches": valve.batches,
+            "site": valve.site, "life": valve.life, "samples": valve.samples, "batches": valve.batches,
             "usage_time_s": valve.usage_time_s, "last_t": valve.last_t,
             "prognosis": summary_from_row(valve), "created_at": valve.created_at,
             "updated_at": valve.updated_at}
@@ -38,6 +39,7 @@ def put_valve(db: Database, *, valve_id: str, model_id: str, label: str | None,
             valve = locked.get(valve_id)
             if valve is None:
                 valve = valves_repo.add(session, valve_id=valve_id, model_id=model_id, label=label, site=site)
+                maintenance_repo.add_life(session, valve_id=valve_id, life=1, model_id=model_id, started_t=None)
                 return _view(valve), True
             valve.model_id, valve.label, valve.site = model_id, label, site
             valve.updated_at = utcnow()
@@ -74,13 +76,14 @@ def get_prognosis(db: Database, *, valve_id: str) -> dict[str, Any]:
     return prognosis
 
 
-def history(db: Database, *, valve_id: str, since: float | None, limit: int) -> dict[str, Any]:
+def history(db: Database, *, valve_id: str, since: float | None, limit: int,
+            life: int | None = None) -> dict[str, Any]:
     with db.read() as session:
         if valves_repo.get(session, valve_id) is None:
             raise NotFound(f"valve {valve_id!r} is not registered", loc=("path", "valve_id"))
-        rows = telemetry_repo.snapshots(session, valve_id, since=since, limit=limit)
+        rows = telemetry_repo.snapshots(session, valve_id, since=since, life=life, limit=limit)
         items = [{"last_t": r.last_t, "usage_time_s": r.usage_time_s, "samples": r.samples,
-                  "model_version": r.model_version, "prognosis": r.prognosis} for r in rows]
+                  "model_version": r.model_version, "life": r.life, "prognosis": r.prognosis} for r in rows]
         return {"valve_id": valve_id, "items": items,
                 "next_since": items[-1]["last_t"] if len(items) == limit else None}
 

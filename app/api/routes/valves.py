@@ -7,9 +7,11 @@ from typing import Annotated
 from fastapi import APIRouter, Path, Query, Response, status
 
 from app.api.deps import AdminAccess, DbDep, ReadAccess
+from app.schemas.maintenance import EventIn, EventOut, EventPage
 from app.schemas.prognosis import History, Prognosis
 from app.schemas.identifiers import ID_PATTERN
 from app.schemas.valve import ValveIn, ValveOut, ValvePage
+from app.services import maintenance as maintenance_service
 from app.services import valves as service
 
 router = APIRouter(prefix="/valves", tags=["valves"])
@@ -52,6 +54,17 @@ def get_history(
     valve_id: ValveId, _: ReadAccess, db: DbDep,
     since: Annotated[float | None, Query(description="only snapshots with last_t > since (telemetry "
                                                      "clock, s)")] = None,
+    life: Annotated[int | None, Query(ge=1, description="only this life's snapshots")] = None,
     limit: Annotated[int, Query(ge=1, le=10_000)] = 1000,
 ) -> dict:
-    return service.history(db, valve_id=valve_id, since=since, limit=limit)
+    return service.history(db, valve_id=valve_id, since=since, life=life, limit=limit)
+
+
+@router.post("/{valve_id}/events", response_model=EventOut, status_code=status.HTTP_201_CREATED)
+def post_event(valve_id: ValveId, body: EventIn, _: AdminAccess, db: DbDep) -> dict:
+    return maintenance_service.record_event(db, valve_id=valve_id, kind=body.kind, t=body.t, note=body.note)
+
+
+@router.get("/{valve_id}/events", response_model=EventPage)
+def get_events(valve_id: ValveId, _: ReadAccess, db: DbDep) -> dict:
+    return maintenance_service.list_events(db, valve_id=valve_id)

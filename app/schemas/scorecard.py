@@ -1,0 +1,43 @@
+"""The scorecard's response: scores of predictions against true ends of life."""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, Field
+
+
+class Scores(BaseModel):
+    lives: int = Field(description="ended lives with a true end of life")
+    predictions: int = Field(description="predictions scored (made between 25% and 90% of the true EOL)")
+    unbounded: int = Field(description="of those, predictions whose RUL was unbounded")
+    in_alpha: float | None = Field(description="share of predictions within +-alpha of the true RUL")
+    relative_accuracy: float | None = Field(description="mean of 1 - |true - predicted| / true RUL")
+    coverage90: float | None = Field(description="share of p05-p95 intervals containing the true RUL")
+
+
+class ModelScores(Scores):
+    model_id: str
+    valves: int
+
+
+class ValveScores(Scores):
+    valve_id: str
+    model_id: str
+
+
+class LifeScores(Scores):
+    valve_id: str
+    life: int
+    model_id: str
+    site: str | None
+    eol_usage_s: float = Field(description="true end of life in that life's usage time, s")
+    eol_source: str | None = Field(description="failed (recorded) or estimate (crossed before replacement)")
+    ended_by: str | None
+
+
+class Scorecard(BaseModel):
+    alpha: float
+    window: list[float] = Field(description="the share of true EOL between which predictions are scored")
+    fleet: Scores
+    models: list[ModelScores]
+    valves: list[ValveScores]
+    lives: list[LifeScores]
