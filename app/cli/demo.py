@@ -1,5 +1,7 @@
 """``valve-health demo``: the service on a fresh SQLite file with its refit worker, and a simulated
-fleet (``prognostics.simulate``) streamed through the real HTTP API at accelerated time."""
+fleet (``prognostics.simulate``) streamed through the real HTTP API at accelerated time. A valve
+whose simulated life reaches its true end gets a ``failed`` event there and, a while later, a
+``replaced`` event and a new simulated life, so the demo runs until stopped."""
 
 from __future__ import annotations
 
@@ -7,6 +9,7 @@ import argparse
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,6 +37,20 @@ class DemoValve:
     position_deg: np.ndarray | None = None
     eol_s: float | None = None
     cursor: int = 0
+    life: int = 1
+    base_s: float = 0.0  # simulated time at which this life's t_s = 0 is streamed
+    ended_at: float | None = None  # wall clock (monotonic) at which this life's stream ended
+
+    def simulate(self, params, rng: np.random.Generator) -> None:
+        """A new simulated life of this valve's scenario, streamed from its start."""
+        from prognostics.simulate import simulate
+
+        sim = simulate(self.scenario, params, rng=rng)
+        self.t_s, self.command_ma, self.position_deg = (sim.telemetry.t_s, sim.telemetry.command_ma,
+                                                       sim.telemetry.position_deg)
+        self.eol_s = sim.truth.eol_s
+        self.cursor = 0
+        self.ended_at = None
 
     @property
     def done(self) -> bool:
@@ -98,25 +115,53 @@ def _print_fleet(http: httpx.Client, valves: list[DemoValve], sim_s: float) -> N
     sys.stdout.flush()
 
 
+def _event(http: httpx.Client, v: DemoValve, kind: str, t: float, note: str) -> None:
+    _check(http.post(f"{API}/valves/{v.valve_id}/events", json={"kind": kind, "t": t, "note": note}))
+
+
 def stream(http: httpx.Client, valves: list[DemoValve], *, speed: float, batch_s: float,
-           t0: float, report_every_s: float = 10.0, stop: threading.Event | None = None) -> int:
-    """Post every valve's next ``speed * batch_s`` simulated seconds each ``batch_s`` wall seconds."""
+           t0: float, report_every_s: float = 10.0, stop: threading.Event | None = None,
+           replace_after_s: float | None = None, lives: int | None = None,
+           renew: Callable[[DemoValve], None] | None = None) -> int:
+    """Post every valve's next ``speed * batch_s`` simulated seconds each ``batch_s`` wall seconds.
+
+    A life that reached its true end gets a ``failed`` event at its last sample. With
+    ``replace_after_s`` (wall seconds) and ``renew`` (draws the valve's next simulated life), a
+    ``replaced`` event follows that long after its stream ended, and the next life streams from
+    then on, up to ``lives`` lives per valve (None: until ``stop``). Returns the samples accepted.
+    """
     sim_s = 0.0
     posted = 0
     next_report = time.monotonic() + report_every_s
-    while not all(v.done for v in valves) and not (stop and stop.is_set()):
+
+    def renewable(v: DemoValve) -> bool:
+        return replace_after_s is not None and renew is not None and (lives is None or v.life < lives)
+
+    while not (stop and stop.is_set()):
+        if all(v.done and not renewable(v) for v in valves):
+            break
         tick = time.monotonic()
         sim_s += speed * batch_s
         batches = []
         for v in valves:
             if v.done:
+                if v.ended_at is None:
+                    v.ended_at = tick
+                    if v.eol_s is not None:
+                        _event(http, v, "failed", t0 + v.base_s + float(v.t_s[-1]),
+                               "simulated: the true end of life was reached")
+                elif renewable(v) and tick - v.ended_at >= replace_after_s:
+                    _event(http, v, "replaced", t0 + sim_s, "simulated: a new actuator of the same model")
+                    v.base_s = sim_s + 1.0
+                    v.life += 1
+                    renew(v)
                 continue
-            end = int(np.searchsorted(v.t_s, sim_s, side="right"))
+            end = int(np.searchsorted(v.t_s + v.base_s, sim_s, side="right"))
             if end <= v.cursor:
                 continue
             sl = slice(v.cursor, end)
-            batches.append({"valve_id": v.valve_id, "batch_id": f"{v.valve_id}-{v.cursor}",
-                            "t": (v.t_s[sl] + t0).tolist(), "command_ma": v.command_ma[sl].tolist(),
+            batches.append({"valve_id": v.valve_id, "batch_id": f"{v.valve_id}-{v.life}-{v.cursor}",
+                            "t": (v.t_s[sl] + v.base_s + t0).tolist(), "command_ma": v.command_ma[sl].tolist(),
                             "position_deg": v.position_deg[sl].tolist()})
             v.cursor = end
         if batches:
@@ -146,9 +191,9 @@ def _claim(path: Path):
 
 def run_demo(*, valves: int = 12, speed: float = 200.0, port: int | None = None,
              database: str = "valve_health_demo.db", batch_s: float = 1.0, exit_when_done: bool = False,
-             max_usage_s: float | None = None, seed: int = 2015) -> int:
+             max_usage_s: float | None = None, seed: int = 2015, replace_after_s: float | None = 20.0,
+             lives: int | None = None) -> int:
     from prognostics import ValveParams
-    from prognostics.simulate import simulate
 
     from app.db.migrate import upgrade
     from app.main import create_app
@@ -186,10 +231,7 @@ def run_demo(*, valves: int = 12, speed: float = 200.0, port: int | None = None,
             for v in members:
                 _check(http.put(f"{API}/valves/{v.valve_id}",
                                 json={"model_id": MODEL_ID, "site": v.site, "label": v.label}))
-                sim = simulate(v.scenario, params, rng=rng)
-                v.t_s, v.command_ma, v.position_deg = (sim.telemetry.t_s, sim.telemetry.command_ma,
-                                                      sim.telemetry.position_deg)
-                v.eol_s = sim.truth.eol_s
+                v.simulate(params, rng)
                 print(f"  simulated {v.valve_id}: {v.label}, {v.t_s.size:,} samples"
                       + (f", true EOL at {v.eol_s:,.0f} s" if v.eol_s is not None else ""))
                 sys.stdout.flush()
@@ -199,7 +241,8 @@ def run_demo(*, valves: int = 12, speed: float = 200.0, port: int | None = None,
                     print("  surrogate not ready after 120 s; predictions simulate directly (slower)")
                     break
                 time.sleep(0.2)
-            posted = stream(http, members, speed=speed, batch_s=batch_s, t0=float(int(time.time())))
+            posted = stream(http, members, speed=speed, batch_s=batch_s, t0=float(int(time.time())),
+                            replace_after_s=replace_after_s, lives=lives, renew=lambda v: v.simulate(params, rng))
             print(f"valve-health demo: streamed {posted:,} samples; every stream has ended")
             if not exit_when_done:
                 print(f"  still serving the dashboard on {base}/ - Ctrl-C to stop")
@@ -219,7 +262,8 @@ def run_demo(*, valves: int = 12, speed: float = 200.0, port: int | None = None,
 def cmd_demo(args: argparse.Namespace) -> int:
     return run_demo(valves=args.valves, speed=args.speed, port=args.port, database=args.database,
                     batch_s=args.batch_s, exit_when_done=args.exit_when_done,
-                    max_usage_s=args.max_usage_s, seed=args.seed)
+                    max_usage_s=args.max_usage_s, seed=args.seed,
+                    replace_after_s=None if args.replace_after_s < 0 else args.replace_after_s, lives=args.lives)
 
 
 def register(subparsers) -> None:
@@ -231,5 +275,10 @@ def register(subparsers) -> None:
     demo.add_argument("--database", default="valve_health_demo.db", help="SQLite file (recreated)")
     demo.add_argument("--max-usage-s", type=float, default=None, help="stop each stream after this much time")
     demo.add_argument("--seed", type=int, default=2015)
+    demo.add_argument("--replace-after-s", type=float, default=20.0,
+                      help="wall seconds after a valve's life ends until it is replaced and streams a new one "
+                           "(negative: never)")
+    demo.add_argument("--lives", type=int, default=None, help="stop each valve after this many lives (default: "
+                                                               "run until stopped)")
     demo.add_argument("--exit-when-done", action="store_true", help="stop serving when the fleet is done")
     demo.set_defaults(func=cmd_demo)

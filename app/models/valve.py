@@ -48,6 +48,10 @@ class Valve(Base):
     rul_p50_s: Mapped[float | None] = mapped_column(Float)
     rul_p95_s: Mapped[float | None] = mapped_column(Float)
     status: Mapped[str | None] = mapped_column(String(32))
+    # this life's daily usage-rate statistics (app.services.usage_rate.UsageRate.to_dict()) and the
+    # high rate (usage s per calendar s) the calendar due rule divides by
+    usage_rate: Mapped[dict[str, Any] | None] = mapped_column(JsonType)
+    usage_rate_high: Mapped[float | None] = mapped_column(Float)
     converged: Mapped[bool | None] = mapped_column(Boolean)
 
     created_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow, nullable=False)

@@ -64,7 +64,8 @@ def lock_states(session: Session, valve_ids: Iterable[str]) -> dict[str, Any]:
 
     def build():
         v = Valve.__table__.c
-        return (select(v.valve_id, v.model_id, v.site, v.last_t, v.estimate, v.prognosis, v.batches, v.life)
+        return (select(v.valve_id, v.model_id, v.site, v.last_t, v.estimate, v.prognosis, v.batches, v.life,
+                       v.usage_rate)
                 .where(v.valve_id.in_([bindparam(f"id_{i}") for i in range(len(ids))]))
                 .order_by(v.valve_id).with_for_update())
 
@@ -100,7 +101,7 @@ def add(session: Session, *, valve_id: str, model_id: str, label: str | None, si
 
 # what listings show: every column but the filter state and the full prognosis (two JSON
 # documents per row that a page of 100 would parse for nothing)
-LISTING_COLUMNS = tuple(c for c in Valve.__table__.c if c.name not in ("estimate", "prognosis"))
+LISTING_COLUMNS = tuple(c for c in Valve.__table__.c if c.name not in ("estimate", "prognosis", "usage_rate"))
 
 
 def list_page(session: Session, *, site: str | None, sort: str, limit: int, offset: int,
@@ -138,13 +139,18 @@ def rul_quantile_expression(quantile: float) -> Any:
     return lo + (hi - lo) * w
 
 
-def due(session: Session, *, horizon_s: float, quantile: float, site: str | None,
-        limit: int) -> list[tuple[Row, float]]:
+def due(session: Session, *, horizon_s: float | None, quantile: float, site: str | None,
+        limit: int, horizon_calendar_s: float | None = None) -> list[tuple[Row, float]]:
     """Listing rows of the valves whose RUL ``quantile`` (interpolated from the summary
-    columns) is <= horizon, with that quantile."""
+    columns) is <= horizon_s of usage and/or, at the valve's high usage rate, within
+    ``horizon_calendar_s`` of calendar time, with that quantile."""
     expression = rul_quantile_expression(quantile)
-    # every quantile >= 0.05 is >= p05: a cheap, index-friendly necessary condition
-    where: list[ColumnElement[bool]] = [expression <= horizon_s, Valve.rul_p05_s <= horizon_s]
+    where: list[ColumnElement[bool]] = []
+    if horizon_s is not None:
+        # every quantile >= 0.05 is >= p05: a cheap, index-friendly necessary condition
+        where += [expression <= horizon_s, Valve.rul_p05_s <= horizon_s]
+    if horizon_calendar_s is not None:
+        where += [Valve.usage_rate_high.is_not(None), expression <= horizon_calendar_s * Valve.usage_rate_high]
     if site is not None:
         where.append(Valve.site == site)
     rows = session.execute(

@@ -152,8 +152,24 @@ class Prognosis(BaseModel):
                           "draws reach are null")
     rul_unbounded_reason: str | None = Field(
         None, description="why some RUL/EOL figures are null; null when every draw reaches end of life")
+    usage_rate: UsageRateOut | None = None
+    eol_date: EolDate | None = Field(None, description="the RUL projected onto the calendar (telemetry clock as "
+                                                       "Unix time) at the observed usage rate")
     wear_trend_slope: float | None = Field(
         None, description="learned change of the wear rate with friction, dw_b/db (0: constant wear rate, eq. 26)")
+
+
+class UsageRateOut(BaseModel):
+    usage_h_per_day: float | None = Field(description="observed usage hours per calendar day of the telemetry clock")
+    std_h_per_day: float | None = Field(description="spread of the daily rates; null until two days are complete")
+    days: int = Field(description="complete days counted")
+    high: float | None = Field(description="the high rate (mean + 2 std), usage s per calendar s")
+
+
+class EolDate(BaseModel):
+    p05: str | None = Field(description="RUL p05 at the high usage rate, ISO 8601 UTC")
+    p50: str | None = Field(description="RUL p50 at the mean usage rate")
+    p95: str | None = Field(description="RUL p95 at the low usage rate")
 
 
 class Snapshot(BaseModel):

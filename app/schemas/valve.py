@@ -63,10 +63,13 @@ class DueValve(BaseModel):
     last_t: float | None
     rul_at_confidence_s: float | None = Field(
         description="the (1 - confidence) quantile of the RUL, s of usage time")
+    due_date: str | None = Field(None, description="when that quantile runs out at the high observed usage "
+                                                  "rate, ISO 8601 UTC")
     prognosis: PrognosisSummary
 
 
 class DuePage(BaseModel):
-    horizon_s: float
+    horizon_s: float | None
+    horizon_days: float | None = None
     confidence: float
     items: list[DueValve]

@@ -32,6 +32,7 @@ from app.schemas.prognosis import prognosis_document
 from app.services import model_objects
 from app.services.prognosis_summary import summary_columns
 from app.services.telemetry_body import ParsedBatch
+from app.services.usage_rate import UsageRate, calendar_projection
 
 
 @dataclass
@@ -51,6 +52,7 @@ class _Valve:
     fit: SurrogateFit | None = None
     surrogate_version: int | None = None
     computed: list[tuple[ValveEstimate, dict[str, Any]]] = field(default_factory=list)
+    rate: UsageRate | None = None  # this life's usage-rate statistics, advanced batch by batch
 
 
 # (batch, duplicate) in request order
@@ -64,7 +66,8 @@ def _lock_valves(session: Session, batches: list[ParsedBatch], valve_loc: Loc | 
             raise NotFound(f"valve {b.valve_id!r} is not registered; PUT /valves/{b.valve_id} first",
                            loc=valve_loc or (*b.loc, "valve_id"))
     return {vid: _Valve(row=row, last_t=row.last_t, prognosis=row.prognosis,
-                        estimate=ValveEstimate.from_dict(row.estimate) if row.estimate else None)
+                        estimate=ValveEstimate.from_dict(row.estimate) if row.estimate else None,
+                        rate=UsageRate.from_dict(row.usage_rate))
             for vid, row in rows.items()}
 
 
@@ -133,11 +136,16 @@ def _filter_and_predict(valves: dict[str, _Valve], executor: Executor | None) ->
                 _reject(v.new[k], (params, tuning, *rest))
             raise
         for v, (result, prognosis) in zip(round_valves, done):
+            usage_before_s = float(current[id(v)].usage_time_s)
             current[id(v)] = result.estimate
+            batch = v.new[k]
+            document = prognosis_document(prognosis, rul_cap_s=v.tuning.rul_cap_s)
+            usage_s, last_t = float(result.estimate.usage_time_s), float(batch.t_s[-1])
+            v.rate = (v.rate or UsageRate.start(float(batch.t_s[0]), usage_before_s)).advance(last_t, usage_s)
             v.computed.append((result.estimate, {
                 "valve_id": v.row.valve_id, "model_version": v.model_version,
-                "surrogate_version": v.surrogate_version, "life": v.row.life,
-                **prognosis_document(prognosis, rul_cap_s=v.tuning.rul_cap_s),
+                "surrogate_version": v.surrogate_version, "life": v.row.life, **document,
+                **calendar_projection(v.rate, last_t=last_t, usage_s=usage_s, rul_s=document["rul_s"]),
             }))
 
 
@@ -178,6 +186,7 @@ def _valve_state_rows(valves: dict[str, _Valve], now: datetime) -> list[dict[str
         {"valve_id": vid, "estimate": v.estimate.to_dict(), "samples": int(v.estimate.samples),
          "usage_time_s": float(v.estimate.usage_time_s), "last_t": v.last_t, "prognosis": v.prognosis,
          "model_version": v.prognosis["model_version"], "batches": v.row.batches + len(v.new),
+         "usage_rate": v.rate.to_dict(), "usage_rate_high": v.prognosis["usage_rate"]["high"],
          "updated_at": now, **summary_columns(v.prognosis)}
         for vid, v in valves.items() if v.new
     ]

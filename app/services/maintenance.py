@@ -20,7 +20,8 @@ from app.repositories import valves as valves_repo
 # the valve's summary columns of a life that has no prognosis yet
 _NO_PROGNOSIS = {"estimate": None, "samples": 0, "usage_time_s": 0.0, "prognosis": None, "model_version": None,
                  "rul_mean_s": None, "rul_p05_s": None, "rul_p10_s": None, "rul_p50_s": None,
-                 "rul_p95_s": None, "status": None, "converged": None}
+                 "rul_p95_s": None, "status": None, "converged": None, "usage_rate": None,
+                 "usage_rate_high": None}
 
 
 def _event_view(event, starts_life: int | None) -> dict[str, Any]:

@@ -14,6 +14,7 @@ from app.repositories import telemetry as telemetry_repo
 from app.repositories import valve_models as models_repo
 from app.repositories import valves as valves_repo
 from app.services.prognosis_summary import summary_from_row
+from app.services.usage_rate import DAY_S, calendar_date
 
 SORTS = tuple(sorted({*valves_repo.SORT_COLUMNS, *(f"-{k}" for k in valves_repo.SORT_COLUMNS)}))
 
@@ -88,13 +89,21 @@ def history(db: Database, *, valve_id: str, since: float | None, limit: int,
                 "next_since": items[-1]["last_t"] if len(items) == limit else None}
 
 
-def maintenance_due(db: Database, *, horizon_s: float, confidence: float, site: str | None,
-                    limit: int) -> dict[str, Any]:
-    """Valves whose RUL quantile (1 - confidence) is within ``horizon_s``, most urgent first."""
+def maintenance_due(db: Database, *, horizon_s: float | None, confidence: float, site: str | None,
+                    limit: int, horizon_days: float | None = None) -> dict[str, Any]:
+    """Valves whose RUL quantile (1 - confidence) is within ``horizon_s`` of usage and/or
+    ``horizon_days`` of calendar time at their high usage rate, most urgent first."""
+    if horizon_s is None and horizon_days is None:
+        raise InvalidInput("give horizon_s (usage seconds) or horizon_days (calendar days), or both",
+                           loc=("query", "horizon_s"), type_="missing")
     quantile = round(1.0 - confidence, 12)
+    calendar_s = None if horizon_days is None else horizon_days * DAY_S
     with db.read() as session:
-        rows = valves_repo.due(session, horizon_s=horizon_s, quantile=quantile, site=site, limit=limit)
+        rows = valves_repo.due(session, horizon_s=horizon_s, quantile=quantile, site=site, limit=limit,
+                               horizon_calendar_s=calendar_s)
         items = [{"valve_id": v.valve_id, "model_id": v.model_id, "label": v.label, "site": v.site,
                   "usage_time_s": v.usage_time_s, "last_t": v.last_t, "rul_at_confidence_s": q,
+                  "due_date": None if v.usage_rate_high is None or v.last_t is None
+                  else calendar_date(v.last_t + q / v.usage_rate_high),
                   "prognosis": summary_from_row(v)} for v, q in rows]
-    return {"horizon_s": horizon_s, "confidence": confidence, "items": items}
+    return {"horizon_s": horizon_s, "horizon_days": horizon_days, "confidence": confidence, "items": items}

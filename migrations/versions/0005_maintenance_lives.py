@@ -1,4 +1,5 @@
-"""Maintenance events and valve lives; the valve's current life and each snapshot's life.
+"""Maintenance events and valve lives; the valve's current life and each snapshot's life; the
+valve's usage-rate statistics for calendar dates.
 
 Revision ID: 0005
 Revises: 0004
@@ -13,6 +14,7 @@ from collections.abc import Sequence
 
 import sqlalchemy as sa
 from alembic import op
+from sqlalchemy.dialects.postgresql import JSONB
 
 revision: str = '0005'
 down_revision: str | None = '0004'
@@ -25,6 +27,8 @@ BigId = sa.BigInteger().with_variant(sa.Integer(), "sqlite")
 def upgrade() -> None:
     with op.batch_alter_table("valves") as batch:
         batch.add_column(sa.Column("life", sa.Integer(), nullable=False, server_default="1"))
+        batch.add_column(sa.Column("usage_rate", sa.JSON().with_variant(JSONB(), "postgresql")))
+        batch.add_column(sa.Column("usage_rate_high", sa.Float()))
     with op.batch_alter_table("prognosis_snapshots") as batch:
         batch.add_column(sa.Column("life", sa.Integer(), nullable=False, server_default="1"))
     op.create_table(
@@ -67,4 +71,6 @@ def downgrade() -> None:
     with op.batch_alter_table("prognosis_snapshots") as batch:
         batch.drop_column("life")
     with op.batch_alter_table("valves") as batch:
+        batch.drop_column("usage_rate_high")
+        batch.drop_column("usage_rate")
         batch.drop_column("life")

@@ -16,10 +16,13 @@ router = APIRouter(prefix="/maintenance", tags=["maintenance"])
 @router.get("/due", response_model=DuePage)
 def maintenance_due(
     _: ReadAccess, db: DbDep,
-    horizon_s: Annotated[float, Query(ge=0, description="usage seconds from now")],
+    horizon_s: Annotated[float | None, Query(ge=0, description="usage seconds from now")] = None,
+    horizon_days: Annotated[float | None, Query(ge=0, description="calendar days from the last telemetry, at "
+                                                "each valve's high observed usage rate")] = None,
     confidence: Annotated[float, Query(ge=0.05, le=0.95, description="probability that the RUL "
                                        "ends within the horizon; 0.9 means RUL p10 <= horizon")] = 0.9,
     site: Annotated[str | None, Query(max_length=100)] = None,
     limit: Annotated[int, Query(ge=1, le=10_000)] = 1000,
 ) -> dict:
-    return service.maintenance_due(db, horizon_s=horizon_s, confidence=confidence, site=site, limit=limit)
+    return service.maintenance_due(db, horizon_s=horizon_s, horizon_days=horizon_days, confidence=confidence,
+                                   site=site, limit=limit)

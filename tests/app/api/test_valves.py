@@ -192,3 +192,28 @@ def test_a_valve_that_has_not_moved_has_no_capped_rul(registered, samples):
     assert prognosis["rul_unbounded_reason"].endswith("the valve has hardly moved, so its usage barely wears it")
     item = registered.get(f"{API}/valves/v1").json()
     assert item["prognosis"]["rul_s"]["p50"] is None
+
+
+def test_prognosis_carries_usage_rate_and_eol_dates(registered, samples):
+    from app.services.usage_rate import calendar_date
+
+    p = registered.post(f"{API}/valves/v1/telemetry", json=samples.slice(0, 1000).body()).json()["prognosis"]
+    span = float(samples.t[999] - samples.t[0])
+    rate = p["usage_time_s"] / span  # streamed without gaps: one usage second per second, nearly
+    assert p["usage_rate"]["usage_h_per_day"] == pytest.approx(rate * 24)
+    assert (p["usage_rate"]["std_h_per_day"], p["usage_rate"]["days"]) == (None, 0)
+    assert p["eol_date"]["p50"] == calendar_date(p["last_t"] + p["rul_s"]["p50"] / rate)
+
+
+def test_due_by_calendar_days(registered, samples):
+    p = registered.post(f"{API}/valves/v1/telemetry", json=samples.slice(0, 1000).body()).json()["prognosis"]
+    p10_days = p["rul_s"]["p10"] / p["usage_rate"]["high"] / 86400
+    near = registered.get(f"{API}/maintenance/due", params={"horizon_days": p10_days * 1.01}).json()
+    assert [i["valve_id"] for i in near["items"]] == ["v1"] and near["horizon_days"] == p10_days * 1.01
+    assert near["items"][0]["due_date"] is not None
+    far = registered.get(f"{API}/maintenance/due", params={"horizon_days": p10_days * 0.99}).json()
+    assert far["items"] == []
+    both = registered.get(f"{API}/maintenance/due", params={"horizon_days": p10_days * 1.01, "horizon_s": 1.0})
+    assert both.json()["items"] == []  # both horizons must hold
+    missing = registered.get(f"{API}/maintenance/due")
+    assert missing.status_code == 422 and missing.json()["detail"][0]["loc"] == ["query", "horizon_s"]

@@ -67,7 +67,8 @@ function row(item) {
                         class: stale ? "stale" : null });
   tr.append(
     el("td", { dataset: { col: "valve" } }, el("a", { href: `/valves/${encodeURIComponent(item.valve_id)}`,
-                                                       title: item.label ?? "" }, item.valve_id)),
+                                                       title: item.label ?? "" }, item.valve_id),
+       item.life > 1 ? el("small", { class: "life", dataset: { life: item.life } }, ` life ${item.life}`) : null),
     el("td", { dataset: { col: "site" } }, item.site ?? "–"),
     el("td", { dataset: { col: "status" } }, el("span", { class: `badge ${status}` }, STATUS_LABEL[status] ?? status)),
     el("td", { class: "num strong", dataset: { col: "rul" }, title: p?.rul_unbounded_reason ?? null },
@@ -194,11 +195,36 @@ function onPrognosis(message) {
   const item = valves.get(message.valve_id);
   if (!item) return reloadSoon(); // a valve registered after the page loaded
   const p = message.prognosis;
-  if (item.prognosis && item.prognosis.samples > p.samples) return; // older than what we show
+  if ((p.life ?? 1) < (item.life ?? 1)) return; // from a life that has ended
+  if (p.life > (item.life ?? 1)) item.life = p.life; // replaced: its new life's first prognosis
+  else if (item.prognosis && item.prognosis.samples > p.samples) return; // older than what we show
   item.prognosis = p;
   item.last_t = p.last_t;
   if (message.site !== undefined) item.site = message.site;
   scheduleRender();
+}
+
+const SCORECARD_EVERY_MS = 15000;
+
+function scoreRow(name, s, valvesCell, className = null) {
+  return el("tr", { class: className, dataset: { model: name } },
+    el("td", {}, name), el("td", { class: "num" }, valvesCell), el("td", { class: "num" }, String(s.lives)),
+    el("td", { class: "num" }, String(s.predictions)), el("td", { class: "num", dataset: { col: "in_alpha" } }, pct(s.in_alpha)),
+    el("td", { class: "num" }, num(s.relative_accuracy, 2)), el("td", { class: "num", dataset: { col: "coverage" } }, pct(s.coverage90)));
+}
+
+async function loadScorecard() {
+  const card = await api("/scorecard");
+  const box = document.getElementById("scorecard");
+  const table = box.querySelector("table");
+  const empty = card.fleet.lives === 0;
+  box.querySelector("[data-role=empty]").hidden = !empty;
+  table.hidden = empty;
+  if (empty) return;
+  table.querySelector("tbody").replaceChildren(
+    ...card.models.map((m) => scoreRow(m.model_id, m, String(m.valves))),
+    scoreRow("fleet", card.fleet, String(card.valves.length), "fleet"),
+  );
 }
 
 function showError(error) {
@@ -227,6 +253,8 @@ async function main() {
     render();
   });
   await load();
+  loadScorecard().catch(showError);
+  setInterval(() => loadScorecard().catch(showError), SCORECARD_EVERY_MS);
   // every (re)connection reloads the fleet: events from before the subscription (or while
   // disconnected) are not replayed
   liveStream({ onMessage: onPrognosis, onState: setLiveState, onOpen: reloadSoon });

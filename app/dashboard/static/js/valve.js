@@ -144,6 +144,7 @@ function summary() {
     el("div", { class: "fact" }, el("span", {}, valve?.label ?? ""),
        el("strong", {}, el("span", { class: `badge ${status}`, dataset: { col: "status" } }, STATUS_LABEL[status] ?? status))),
     fact("site", valve?.site ?? "–"),
+    fact("life", String(valve?.life ?? p?.life ?? 1), { dataset: { col: "life" } }),
     fact("RUL p50 (usage h)", rulHours(p, "p50"), { title: p?.rul_unbounded_reason ?? null }),
     fact("p05–p95 (h)", `${rulHours(p, "p05")} – ${rulHours(p, "p95")}`, { title: p?.rul_unbounded_reason ?? null }),
     fact("usage (h)", fixedHours(p?.usage_time_s)),
@@ -158,7 +159,8 @@ async function loadHistory() {
   const items = [];
   let since = null;
   do {
-    const page = await api(`/valves/${encodeURIComponent(valveId)}/history`, { since, limit: HISTORY_PAGE });
+    const page = await api(`/valves/${encodeURIComponent(valveId)}/history`,
+                           { since, limit: HISTORY_PAGE, life: valve?.life ?? 1 });
     items.push(...page.items);
     since = page.next_since;
   } while (since !== null && items.length < HISTORY_MAX);
@@ -188,7 +190,18 @@ async function loadValve() {
   if (!valve) throw new Error(`valve ${valveId} is not registered`);
 }
 
+async function loadEvents() {
+  const page = await api(`/valves/${encodeURIComponent(valveId)}/events`);
+  if (valve) valve.life = page.life;
+  const when = (t) => new Date(t * 1000).toISOString().replace("T", " ").slice(0, 19) + " UTC";
+  document.querySelector("#events tbody").replaceChildren(...page.items.map((e) => el("tr", { dataset: { kind: e.kind } },
+    el("td", {}, when(e.t)), el("td", {}, e.starts_life ? `${e.kind} (life ${e.starts_life} starts)` : e.kind),
+    el("td", { class: "num" }, String(e.life)), el("td", { class: "num" }, fixedHours(e.usage_time_s)),
+    el("td", {}, e.note ?? ""))));
+}
+
 async function reload() {
+  await loadEvents();
   await Promise.all([loadHistory(), loadTrace(), loadMinutes()]);
   drawHistory();
   summary();
@@ -199,6 +212,12 @@ let traceTimer = null;
 let minutesTimer = null;
 function onPrognosis(message) {
   const p = message.prognosis;
+  if (valve && p.life !== undefined && p.life !== valve.life) { // replaced or repaired: a new life
+    valve.life = p.life;
+    snapshots = [];
+    reload().catch(showError);
+    return;
+  }
   const last = snapshots[snapshots.length - 1];
   if (last && !(p.last_t > last.last_t)) return;
   snapshots.push({ last_t: p.last_t, usage_time_s: p.usage_time_s, samples: p.samples, prognosis: p });
