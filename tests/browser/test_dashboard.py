@@ -185,3 +185,38 @@ def test_api_docs_render_without_internet(browser, server):
     assert "/api/v1/valves/{valve_id}" in [p.replace("\u200b", "") for p in paths]
     assert outside == []
     context.close()
+
+
+def test_scorecard_and_lives_on_the_dashboard(page, server, telemetry, screenshot):
+    auth = {"Authorization": "Bearer adm"}
+    page.goto(f"{server.url}/?token=rd")
+    page.wait_for_function("document.querySelectorAll('#fleet-table tbody tr').length === 3")
+    assert page.locator("#scorecard [data-role=empty]").is_visible()
+    results = [telemetry.post(server, "a1", n=300) for _ in range(4)]
+    last_t = results[-1]["prognosis"]["last_t"]
+    for kind, t in (("failed", last_t), ("replaced", last_t + 1.0)):
+        response = httpx.post(f"{server.url}/api/v1/valves/a1/events", json={"kind": kind, "t": t}, headers=auth)
+        assert response.status_code == 201, response.text
+    card = httpx.get(f"{server.url}/api/v1/scorecard", headers=auth).json()
+    assert card["fleet"]["lives"] == 1 and card["fleet"]["predictions"] >= 2  # those from 25% to 90% of life
+    page.reload()
+    page.wait_for_selector("#scorecard table:not([hidden])")
+    fleet_row = page.locator("#scorecard tr.fleet td")
+    assert fleet_row.nth(3).inner_text() == str(card["fleet"]["predictions"])
+    assert fleet_row.nth(4).inner_text() == f"{round(card['fleet']['in_alpha'] * 100)}%"
+    assert page.locator("#scorecard tr[data-model=m1]").count() == 1
+    assert page.locator("tr[data-valve-id=a1] [data-life]").inner_text().strip() == "life 2"
+    assert page.locator("tr[data-valve-id=a1]").get_attribute("data-status") == "no_data"
+    screenshot("fleet-scorecard")
+
+    page.goto(f"{server.url}/valves/a1?token=rd")
+    page.wait_for_selector("#events tbody tr[data-kind=replaced]")
+    assert page.locator("#summary [data-col=life] strong").inner_text() == "2"
+    kinds = page.locator("#events tbody tr").evaluate_all("rows => rows.map(r => r.dataset.kind)")
+    assert kinds == ["failed", "replaced"]
+    start = last_t + 2.0  # the new life's samples come after the replacement
+    body = {"t": (start + telemetry.t[:300]).tolist(), "command_ma": telemetry.command_ma[:300].tolist(),
+            "position_deg": telemetry.position_deg[:300].tolist(), "batch_id": "a1-life2-0"}
+    new = httpx.post(f"{server.url}/api/v1/valves/a1/telemetry", json=body, headers=auth, timeout=60).json()
+    assert new["prognosis"]["life"] == 2  # the first batch of the new life, shown live
+    page.wait_for_function("document.querySelector('#summary [data-col=status]').textContent !== 'no data'")
