@@ -111,8 +111,9 @@ def check_database(database_url: str, *, connect: bool = True) -> None:
 
 
 def bind_port(host: str, port: int) -> socket.socket:
-    """A listening socket on (host, port), bound now so a busy port fails before any migration
-    and nothing else takes it before the server starts; uvicorn serves on it."""
+    """A socket bound to (host, port) now, so a busy port fails before any migration and nothing
+    else takes it before the server starts; uvicorn listens and serves on it. It does not listen
+    yet: until the server is ready, connections are refused rather than left hanging."""
     try:
         info = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)[0]
     except socket.gaierror as exc:
@@ -121,7 +122,6 @@ def bind_port(host: str, port: int) -> socket.socket:
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     try:
         sock.bind(info[4])
-        sock.listen(2048)
     except OSError as exc:
         sock.close()
         reason = "the port is in use" if exc.errno in (98, 48) else exc.strerror
