@@ -73,7 +73,7 @@ class PrognosisSnapshot(Base):
     usage_time_s: Mapped[float] = mapped_column(Float, nullable=False)
     samples: Mapped[int] = mapped_column(BigInteger, nullable=False)
     model_version: Mapped[int] = mapped_column(Integer, nullable=False)
-    life: Mapped[int] = mapped_column(Integer, nullable=False, default=1, server_default="1")
+    life: Mapped[int] = mapped_column(Integer, nullable=False, server_default="1")
     rul_p50_s: Mapped[float | None] = mapped_column(Float)
     prognosis: Mapped[dict[str, Any]] = mapped_column(JsonType, nullable=False)
     created_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow, nullable=False)

@@ -30,7 +30,7 @@ class Valve(Base):
     site: Mapped[str | None] = mapped_column(String(100))
 
     # 1 for the first; a replacement or repair starts the next (app/models/maintenance.py)
-    life: Mapped[int] = mapped_column(Integer, nullable=False, default=1, server_default="1")
+    life: Mapped[int] = mapped_column(Integer, nullable=False, server_default="1")
     # ValveEstimate.to_dict() of this life; None until its first batch
     estimate: Mapped[dict[str, Any] | None] = mapped_column(JsonType)
     samples: Mapped[int] = mapped_column(BigInteger, nullable=False, default=0)
