@@ -68,7 +68,7 @@ def _safe_url(url) -> str:
     return url.render_as_string(hide_password=True)
 
 
-def check_database(database_url: str, *, connect: bool = True) -> None:
+def check_database(database_url: str, *, connect: bool = True, connect_timeout_s: float = 5.0) -> None:
     """The URL parses, names a supported backend, a SQLite file's folder exists, and (with
     ``connect``) the database answers."""
     from sqlalchemy import text
@@ -97,7 +97,7 @@ def check_database(database_url: str, *, connect: bool = True) -> None:
     if not connect:
         return
     try:
-        engine = make_engine(database_url)
+        engine = make_engine(database_url, connect_timeout_s=connect_timeout_s)
     except NoSuchModuleError as exc:
         raise ConfigurationError(f"{name} was {_safe_url(url)!r}: {exc}") from None
     try:
