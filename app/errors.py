@@ -6,6 +6,13 @@ from collections.abc import Sequence
 from typing import Any
 
 Loc = Sequence[str | int]
+ECHO_CHARS = 64  # longest bad value repeated in an error message
+
+
+def echo(value: Any) -> str:
+    """``repr(value)`` for an error message, cut to ``ECHO_CHARS`` characters plus an ellipsis."""
+    text = repr(value)
+    return text if len(text) <= ECHO_CHARS else text[:ECHO_CHARS] + "…"
 
 
 class ServiceError(Exception):

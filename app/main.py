@@ -9,8 +9,11 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI
 from fastapi_offline import FastAPIOffline
 
-from app.api import errors
-from app.api.blocking import make_executor, make_prognostics_executor
+from app import log_redaction
+from app.api import errors, openapi
+from app.api.auth import FailedKeyLimiter
+from app.api.blocking import IngestAdmission, make_executor, make_prognostics_executor
+from app.api.request_guard import RequestGuard
 from app.api.routes import dashboard_data, health, maintenance, models, scorecard, telemetry, valves, ws
 from app.dashboard import install as install_dashboard
 from app.db.checkpointer import WalCheckpointer
@@ -27,6 +30,7 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
     """The ASGI app. ``serve`` passes ``start_worker``/``apply_migrations``; tests leave them off."""
     settings = settings or get_settings()
     settings.check_safe_to_serve()  # Settings refuses these at validation; a model_copy skips it
+    log_redaction.install()
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -75,7 +79,11 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
         lifespan=lifespan,
     )
     app.state.settings = settings
+    app.state.failed_keys = FailedKeyLimiter(settings.auth_failures_per_minute)
+    app.state.ingest_admission = IngestAdmission(settings.max_queued_ingest_bytes)
+    app.add_middleware(RequestGuard, settings=settings, limiter=app.state.failed_keys)
     errors.register(app)
+    openapi.install(app)
     app.include_router(health.router)
     for router in (models.router, valves.router, telemetry.router, maintenance.router, scorecard.router,
                    dashboard_data.router, ws.router):

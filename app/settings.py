@@ -15,14 +15,15 @@ Role = Literal["admin", "ingest", "read"]
 ROLES: tuple[str, ...] = ("admin", "ingest", "read")
 
 DEFAULT_DATABASE_URL = "sqlite:///./valve_health.db"
+MIN_API_KEY_LENGTH = 16  # characters; a shorter key is refused at start
 
 
 class UnsafeSettingsError(RuntimeError):
     """The settings would expose the service unsafely (e.g. an open API on a public address)."""
 
 
-def parse_api_keys(spec: str) -> dict[str, str]:
-    """``"key:role,key:role"`` -> {key: role}; the message names the bad entry."""
+def parse_api_keys(spec: str, *, min_length: int = MIN_API_KEY_LENGTH) -> dict[str, str]:
+    """``"key:role,key:role"`` -> {key: role}; the message names the bad entry (never the key)."""
     keys: dict[str, str] = {}
     for position, raw in enumerate(spec.split(",")):
         entry = raw.strip()
@@ -31,7 +32,13 @@ def parse_api_keys(spec: str) -> dict[str, str]:
         key, sep, role = entry.rpartition(":")
         key, role = key.strip(), role.strip()
         if not sep or not key:
-            raise ValueError(f"API key entry {position} must look like 'key:role', was {entry!r}")
+            raise ValueError(f"API key entry {position} must look like 'key:role' (it has no "
+                             f"{'role' if not sep else 'key'})")
+        if len(key) < min_length:
+            raise ValueError(f"API key entry {position} (role {role!r}) is {len(key)} characters long; "
+                             f"keys must have at least {min_length}")
+        if any(c.isspace() or not c.isprintable() for c in key):
+            raise ValueError(f"API key entry {position} (role {role!r}) holds a space or control character")
         if role not in ROLES:
             raise ValueError(
                 f"API key entry {position} has role {role!r}; roles are {', '.join(ROLES)}"
@@ -70,9 +77,18 @@ class Settings(BaseSettings):
 
     # request body limit for the telemetry endpoints, bytes (guards the fleet endpoint)
     max_body_bytes: int = Field(32 * 1024 * 1024, ge=1024)
+    # request body limit for every other route (the PUT bodies are a few hundred bytes)
+    max_small_body_bytes: int = Field(64 * 1024, ge=1024)
     max_batch_samples: int = Field(100_000, ge=1)
-    # batches in one fleet request
-    max_request_batches: int = Field(10_000, ge=1)
+    # batches in one fleet request, and batches of one valve in one request
+    max_request_batches: int = Field(1000, ge=1)
+    max_valve_batches_per_request: int = Field(100, ge=1)
+    # telemetry bytes admitted to the ingestion pool at once (queued or running); a request
+    # beyond it, while others are in, is answered 429 with Retry-After
+    max_queued_ingest_bytes: int = Field(64 * 1024 * 1024, ge=1024)
+    # a sample time more than this ahead of the server's clock is refused (history of any age
+    # is accepted)
+    future_tolerance_s: float = Field(3600.0, ge=0)
     # threads that parse, filter and store telemetry requests (the filter loops release the GIL;
     # SQLite serializes writers, PostgreSQL takes concurrent requests for different valves)
     ingest_threads: int = Field(4, ge=1, le=64)
@@ -82,6 +98,16 @@ class Settings(BaseSettings):
     # a quarter-turn valve reads 0..90 deg; the band allows for calibration offset and overtravel
     position_deg_min: float = -20.0
     position_deg_max: float = 110.0
+
+    # failed key attempts (unknown keys) one client address may make per minute before it is
+    # answered 429 for the rest of the minute
+    auth_failures_per_minute: int = Field(20, ge=1)
+    # WebSocket connections at once: overall, and per key (per client address on an open API)
+    ws_max_connections: int = Field(1000, ge=1)
+    ws_max_connections_per_key: int = Field(50, ge=1)
+    # Origins (scheme://host[:port], comma-separated) a browser WebSocket may come from besides
+    # the service's own; a connection without an Origin header (not a browser) is not checked
+    ws_allowed_origins: str = ""
 
     # refit worker
     worker_poll_s: float = Field(1.0, gt=0)

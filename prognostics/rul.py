@@ -292,8 +292,9 @@ def _rul_draws(mean_b, mean_log_w, chol, z, u, f_p, f_q, coef, domain, use_surro
             else:  # Algorithm 1 directly: never extrapolate the fit
                 x = simulate_to_eol(b, w, model, omega_min, cap)
             if slope != 0.0:
-                ratio = _trend_life(b, w, slope, k, r, vu, b_eol, nodes, weights) / (
-                    _quasi_steady_life(b, k, r, vu, b_eol) / w)
+                # the constant-rate life this scales; 0 when w overflowed (a draw far in the tail)
+                constant = _quasi_steady_life(b, k, r, vu, b_eol) / w
+                ratio = _trend_life(b, w, slope, k, r, vu, b_eol, nodes, weights) / constant if constant > 0.0 else math.inf
                 x = x * ratio if math.isfinite(ratio) else cap
         x = min(x, cap)
         rul100[i] = x

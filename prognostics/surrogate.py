@@ -55,7 +55,12 @@ def simulate_to_eol(b0, w, model, omega_min, max_time_s):
         c = b + k * k / r
         w_inf = steady_speed_at(b, k, r, vu)
         tau = inertia / c
-        h = MAX_DAMAGE_STEP / (w * w_inf * w_inf)
+        growth = w * w_inf * w_inf
+        if not growth > 0.0:  # the rate underflowed (or b left the physical range): no end in sight
+            return max_time_s
+        if growth == math.inf:  # an overflowed rate wears out at once (a zero step would never end)
+            return 0.0
+        h = MAX_DAMAGE_STEP / growth
         _, omega_new, int_w2 = _segment(0.0, omega, w_inf, tau, h)
         b_new = b * math.exp(w * int_w2)
         if b_new >= b_eol:

@@ -4,7 +4,8 @@ Telemetry requests run their parse -> filter -> transaction in one dedicated thr
 (``app.state.ingest_executor``, ``Settings.ingest_threads``): ``loop.run_in_executor`` costs
 a few tens of microseconds, where anyio's ``to_thread`` (FastAPI's ``run_in_threadpool``,
 with its capacity limiter and cancel scopes) costs several times that, which is a
-measurable share of a 600-sample request.
+measurable share of a 600-sample request. ``IngestAdmission`` bounds the telemetry queued for
+that pool: past the bound a request is answered 429 at once instead of waiting behind the others.
 """
 
 from __future__ import annotations
@@ -47,3 +48,24 @@ class JSONBytes(Response):
 
     def render(self, content: Any) -> bytes:
         return orjson.dumps(content, option=orjson.OPT_SERIALIZE_NUMPY)
+
+
+class IngestAdmission:
+    """Telemetry body bytes admitted to the ingestion pool (queued or running). A request that
+    would take the total past ``max_bytes`` is refused while any other is in; alone, any
+    request within the body limit is admitted. Used only on the event loop."""
+
+    RETRY_AFTER_S = 1
+
+    def __init__(self, max_bytes: int) -> None:
+        self.max_bytes = max_bytes
+        self.queued_bytes = 0
+
+    def admit(self, n_bytes: int) -> bool:
+        if self.queued_bytes and self.queued_bytes + n_bytes > self.max_bytes:
+            return False
+        self.queued_bytes += n_bytes
+        return True
+
+    def release(self, n_bytes: int) -> None:
+        self.queued_bytes -= n_bytes

@@ -1,11 +1,12 @@
-"""Annotated dependency aliases (settings, database, Bearer-key roles) and the plain functions
-the ingestion routes call directly: authorization from the request, the size-limited raw body."""
+"""Annotated dependency aliases (settings, database, Bearer-key roles) and the authorization the
+ingestion routes call directly from the request. (The request guard has already checked the
+key and the body's size and type: app/api/request_guard.py.)"""
 
 from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import Depends, HTTPException, Request, status
+from fastapi import Depends, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
 from app.api.auth import Principal, authorize, bearer_key
@@ -52,22 +53,3 @@ def _require(kind: str):
 ReadAccess = Annotated[Principal, Depends(_require("read"))]
 IngestAccess = Annotated[Principal, Depends(_require("ingest"))]
 AdminAccess = Annotated[Principal, Depends(_require("admin"))]
-
-
-async def read_body(request: Request, limit: int) -> bytes:
-    """The raw request body, refused with 413 beyond ``limit`` bytes (without reading it all)."""
-    declared = request.headers.get("content-length")
-    if declared is not None and declared.isdigit() and int(declared) > limit:
-        raise HTTPException(status.HTTP_413_CONTENT_TOO_LARGE,
-                            f"request body of {declared} bytes exceeds the limit of {limit} bytes")
-    chunks: list[bytes] = []
-    size = 0
-    async for chunk in request.stream():
-        size += len(chunk)
-        if size > limit:
-            raise HTTPException(status.HTTP_413_CONTENT_TOO_LARGE,
-                                f"request body exceeds the limit of {limit} bytes")
-        chunks.append(chunk)
-    return b"".join(chunks)
-
-

@@ -9,6 +9,8 @@ import logging
 import os
 import sys
 
+from pydantic import ValidationError
+
 from app.cli import demo, evaluate, migrate, prune, serve, worker
 from app.cli.startup_checks import ConfigurationError, unknown_variables_line
 
@@ -40,4 +42,10 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except ConfigurationError as exc:
         print(f"valve-health {args.command}: {exc}", file=sys.stderr)
+        return 2
+    except ValidationError as exc:  # a bad VALVE_HEALTH_* variable: one line, never its value
+        error = exc.errors()[0]
+        name = "VALVE_HEALTH_" + "_".join(str(part) for part in error["loc"]).upper()
+        message = error["msg"].removeprefix("Value error, ")
+        print(f"valve-health {args.command}: {name}: {message}", file=sys.stderr)
         return 2

@@ -189,6 +189,9 @@ def _claim(path: Path):
     return lock
 
 
+DEMO_FUTURE_TOLERANCE_S = 10 * 365 * 86400.0
+
+
 def run_demo(*, valves: int = 12, speed: float = 200.0, port: int | None = None,
              database: str = "valve_health_demo.db", batch_s: float = 1.0, exit_when_done: bool = False,
              max_usage_s: float | None = None, seed: int = 2015, replace_after_s: float | None = 20.0,
@@ -209,7 +212,10 @@ def run_demo(*, valves: int = 12, speed: float = 200.0, port: int | None = None,
     sock = bind_port("127.0.0.1", port)  # refuse a busy port before deleting anything
     for suffix in ("", "-wal", "-shm"):
         Path(f"{path}{suffix}").unlink(missing_ok=True)
-    settings = Settings(database_url=f"sqlite:///{path}", host="127.0.0.1", port=port, api_keys="")
+    # the demo runs its own service on an accelerated clock that never stops: its samples run
+    # ahead of the wall clock by design, so its service's future tolerance covers years
+    settings = Settings(database_url=f"sqlite:///{path}", host="127.0.0.1", port=port, api_keys="",
+                        future_tolerance_s=DEMO_FUTURE_TOLERANCE_S)
     upgrade(settings.database_url)
     from prognostics.warmup import warm_up
 

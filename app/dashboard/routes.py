@@ -15,9 +15,9 @@ from fastapi.staticfiles import StaticFiles
 from app.schemas.identifiers import ID_PATTERN
 
 STATIC_DIR = FilePath(__file__).resolve().parent / "static"
-# a key may arrive as ?token= in the address: never send it on in a Referer header
-PAGE_HEADERS = {"Referrer-Policy": "no-referrer", "Cache-Control": "no-cache",
-                "X-Content-Type-Options": "nosniff"}
+# a key may arrive as ?token= in the address: never send it on in a Referer header (the request
+# guard adds the Content-Security-Policy and nosniff to every response)
+PAGE_HEADERS = {"Referrer-Policy": "no-referrer", "Cache-Control": "no-cache"}
 
 router = APIRouter(include_in_schema=False)
 

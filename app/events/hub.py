@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+from collections import Counter
 from dataclasses import dataclass, field
 
 from app.db.engine import Database
@@ -25,6 +26,7 @@ class Subscription:
     valve_id: str | None
     site: str | None
     queue: asyncio.Queue[str]
+    owner: str = ""  # whose connection it is, for the per-key connection cap
     dropped: asyncio.Event = field(default_factory=asyncio.Event)
     # why the server ends the stream: RFC 6455 code and reason
     close: tuple[int, str] = (1013, "client too slow")
@@ -46,6 +48,7 @@ class EventHub:
         self.dropped_clients = 0
         self.delivered = 0
         self._subscriptions: set[Subscription] = set()
+        self._per_owner: Counter[str] = Counter()
         self._source = None
         self.loop: asyncio.AbstractEventLoop | None = None  # the loop every method runs on
 
@@ -63,18 +66,28 @@ class EventHub:
             sub.close = (1012, "server restarting")
             sub.dropped.set()
         self._subscriptions.clear()
+        self._per_owner.clear()
 
     @property
     def subscribers(self) -> int:
         return len(self._subscriptions)
 
-    def subscribe(self, *, valve_id: str | None = None, site: str | None = None) -> Subscription:
-        sub = Subscription(valve_id=valve_id, site=site, queue=asyncio.Queue(self.queue_size))
+    def subscribers_of(self, owner: str) -> int:
+        return self._per_owner[owner]
+
+    def subscribe(self, *, valve_id: str | None = None, site: str | None = None,
+                  owner: str = "") -> Subscription:
+        sub = Subscription(valve_id=valve_id, site=site, queue=asyncio.Queue(self.queue_size), owner=owner)
         self._subscriptions.add(sub)
+        self._per_owner[owner] += 1
         return sub
 
     def unsubscribe(self, sub: Subscription) -> None:
-        self._subscriptions.discard(sub)
+        if sub in self._subscriptions:
+            self._subscriptions.discard(sub)
+            self._per_owner[sub.owner] -= 1
+            if self._per_owner[sub.owner] <= 0:
+                del self._per_owner[sub.owner]
 
     def dispatch(self, event: PrognosisEvent) -> None:
         """Queue ``event`` for every matching subscriber; drop those that are full."""
@@ -90,7 +103,7 @@ class EventHub:
                 sub.queue.put_nowait(message)
                 self.delivered += 1
             except asyncio.QueueFull:
-                self._subscriptions.discard(sub)
+                self.unsubscribe(sub)
                 self.dropped_clients += 1
                 sub.dropped.set()
                 log.warning("dropped a WebSocket client %d messages behind (filter valve_id=%s site=%s)",

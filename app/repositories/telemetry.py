@@ -9,7 +9,7 @@ from sqlalchemy import bindparam, delete, insert, select
 from sqlalchemy.orm import Session
 
 from app.db.driver_statement import driver_statement
-from app.models import PrognosisSnapshot, TelemetryBatch
+from app.models import PrognosisSnapshot, TelemetryBatch, TelemetryRollup
 
 
 def existing_batch_ids(session: Session, keys: Iterable[tuple[str, str]]) -> set[tuple[str, str]]:
@@ -63,3 +63,12 @@ def oldest_batches(session: Session, valve_id: str, *, limit: int) -> list[Any]:
 def delete_batches(session: Session, valve_id: str, ids: Sequence[int]) -> None:
     b = TelemetryBatch.__table__.c
     session.execute(delete(TelemetryBatch).where(b.valve_id == valve_id, b.id.in_(list(ids))))
+
+
+def delete_valve_history(session: Session, valve_id: str) -> tuple[int, int]:
+    """Remove a valve's stored batches, their per-minute rollups and its prognosis snapshots ->
+    (batches, snapshots) removed."""
+    batches = session.execute(delete(TelemetryBatch).where(TelemetryBatch.valve_id == valve_id)).rowcount
+    session.execute(delete(TelemetryRollup).where(TelemetryRollup.valve_id == valve_id))
+    snapshots = session.execute(delete(PrognosisSnapshot).where(PrognosisSnapshot.valve_id == valve_id)).rowcount
+    return int(batches or 0), int(snapshots or 0)

@@ -104,6 +104,18 @@ def add(session: Session, *, valve_id: str, model_id: str, label: str | None, si
 LISTING_COLUMNS = tuple(c for c in Valve.__table__.c if c.name not in ("estimate", "prognosis", "usage_rate"))
 
 
+STATE_COLUMNS = ("estimate", "last_t", "prognosis", "model_version", "rul_mean_s", "rul_p05_s",
+                 "rul_p10_s", "rul_p50_s", "rul_p95_s", "status", "converged")
+
+
+def clear_state(valve: Valve) -> None:
+    """Back to a newly registered valve: no filter estimate, no samples, no prognosis."""
+    for column in STATE_COLUMNS:
+        setattr(valve, column, None)
+    valve.samples, valve.batches, valve.usage_time_s = 0, 0, 0.0
+    valve.updated_at = utcnow()
+
+
 def list_page(session: Session, *, site: str | None, sort: str, limit: int, offset: int,
               with_prognosis: bool = False) -> tuple[list[Row], int]:
     """A page of listing rows (``LISTING_COLUMNS``, plus the full ``prognosis`` if asked) in

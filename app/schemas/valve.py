@@ -6,15 +6,15 @@ from datetime import datetime
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from app.schemas.identifiers import ID_PATTERN
+from app.schemas.identifiers import ID_PATTERN, TEXT_PATTERN
 
 
 class ValveIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
-    model_id: str = Field(pattern=ID_PATTERN)
-    label: str | None = Field(None, max_length=200)
-    site: str | None = Field(None, max_length=100)
+    model_id: str = Field(pattern=ID_PATTERN, description="a registered model (else 422)")
+    label: str | None = Field(None, max_length=200, pattern=TEXT_PATTERN)
+    site: str | None = Field(None, max_length=100, pattern=TEXT_PATTERN)
 
 
 class RulSummary(BaseModel):
@@ -52,6 +52,12 @@ class ValvePage(BaseModel):
     total: int
     limit: int
     offset: int
+
+
+class ValveReset(BaseModel):
+    valve: ValveOut
+    deleted_batches: int
+    deleted_snapshots: int
 
 
 class DueValve(BaseModel):

@@ -11,8 +11,9 @@ import numpy as np
 import orjson
 import simdjson
 
-from app.errors import InvalidInput, Loc, PayloadTooLarge
-from app.schemas.identifiers import ID_RE, MAX_BATCH_ID_LENGTH
+from app.errors import InvalidInput, Loc, PayloadTooLarge, echo
+from app.schemas.identifiers import ID_RE, ID_RULE, MAX_BATCH_ID_LENGTH, TEXT_RE
+from app.schemas.json_body import reject_duplicate_keys
 from app.settings import Settings
 
 ARRAY_FIELDS = ("t", "command_ma", "position_deg")
@@ -27,16 +28,23 @@ class TelemetryLimits:
 
     max_samples: int
     max_batches: int
+    max_valve_batches: int
+    max_t_s: float  # latest acceptable sample time: the server's clock plus the tolerance
+    future_tolerance_s: float
     command_ma_min: float
     command_ma_max: float
     position_deg_min: float
     position_deg_max: float
 
     @classmethod
-    def from_settings(cls, settings: Settings) -> "TelemetryLimits":
+    def from_settings(cls, settings: Settings, *, now_s: float) -> "TelemetryLimits":
+        """The limits of a request received at ``now_s`` (Unix time, s)."""
         return cls(
             max_samples=settings.max_batch_samples,
             max_batches=settings.max_request_batches,
+            max_valve_batches=settings.max_valve_batches_per_request,
+            max_t_s=now_s + settings.future_tolerance_s,
+            future_tolerance_s=settings.future_tolerance_s,
             command_ma_min=settings.command_ma_min,
             command_ma_max=settings.command_ma_max,
             position_deg_min=settings.position_deg_min,
@@ -65,10 +73,12 @@ def _loads(body: bytes) -> Any:
         raise InvalidInput("request body is empty; expected a JSON object", loc=("body",),
                            type_="json_invalid")
     try:
-        return orjson.loads(body)
+        obj = orjson.loads(body)
     except orjson.JSONDecodeError as exc:
         raise InvalidInput(f"request body is not valid JSON: {exc}", loc=("body",),
                            type_="json_invalid") from exc
+    reject_duplicate_keys(body)
+    return obj
 
 
 def _float_array(value: Any, loc: Loc, limits: TelemetryLimits) -> np.ndarray:
@@ -88,7 +98,7 @@ def _float_array(value: Any, loc: Loc, limits: TelemetryLimits) -> np.ndarray:
     if not set(map(type, value)) <= _NUMBER_TYPES:
         for index, item in enumerate(value):
             if type(item) not in _NUMBER_TYPES:
-                raise InvalidInput(f"{field}[{index}] must be a number, was {item!r}",
+                raise InvalidInput(f"{field}[{index}] must be a number, was {echo(item)}",
                                    loc=(*loc, index), type_="float_type")
     try:
         array = np.array(value, dtype=np.float64)
@@ -98,7 +108,7 @@ def _float_array(value: Any, loc: Loc, limits: TelemetryLimits) -> np.ndarray:
     bad = ~np.isfinite(array)
     if bad.any():
         index = int(np.argmax(bad))
-        raise InvalidInput(f"{field}[{index}] must be finite, was {value[index]!r}",
+        raise InvalidInput(f"{field}[{index}] must be finite, was {echo(value[index])}",
                            loc=(*loc, index), type_="finite_number")
     return array
 
@@ -115,10 +125,9 @@ def _check_band(array: np.ndarray, lo: float, hi: float, loc: Loc, unit: str, wh
 
 
 def _check_id(value: Any, loc: Loc, what: str) -> str:
-    if not isinstance(value, str) or not ID_RE.match(value):
-        raise InvalidInput(
-            f"{what} must be 1-64 characters of letters, digits and . _ : - (starting with a "
-            f"letter or digit), was {value!r}", loc=loc, type_="string_pattern_mismatch")
+    if not isinstance(value, str) or not ID_RE.fullmatch(value):
+        raise InvalidInput(f"{what} must be {ID_RULE}, was {echo(value)}", loc=loc,
+                           type_="string_pattern_mismatch")
     return value
 
 
@@ -129,19 +138,17 @@ def _batch(obj: Any, loc: Loc, limits: TelemetryLimits, *, valve_id: str | None)
     allowed = BATCH_FIELDS if valve_id is not None else FLEET_BATCH_FIELDS
     unknown = sorted(set(obj) - allowed)
     if unknown:
-        raise InvalidInput(f"unknown field {unknown[0]!r}; a batch has {', '.join(sorted(allowed))}",
-                           loc=(*loc, unknown[0]), type_="extra_forbidden")
+        raise InvalidInput(f"unknown field {echo(unknown[0])}; a batch has {', '.join(sorted(allowed))}",
+                           loc=(*loc, unknown[0][:64]), type_="extra_forbidden")
     if valve_id is None:
         if "valve_id" not in obj:
             raise InvalidInput("valve_id is required", loc=(*loc, "valve_id"), type_="missing")
         valve_id = _check_id(obj["valve_id"], (*loc, "valve_id"), "valve_id")
     batch_id = obj.get("batch_id")
-    if batch_id is not None and (
-        not isinstance(batch_id, str) or not 1 <= len(batch_id) <= MAX_BATCH_ID_LENGTH
-    ):
+    if batch_id is not None and not _valid_batch_id(batch_id):
         raise InvalidInput(
-            f"batch_id must be a string of 1 to {MAX_BATCH_ID_LENGTH} characters, was {batch_id!r}",
-            loc=(*loc, "batch_id"), type_="string_type")
+            f"batch_id must be a string of 1 to {MAX_BATCH_ID_LENGTH} characters without control "
+            f"characters, was {echo(batch_id)}", loc=(*loc, "batch_id"), type_="string_type")
     arrays = {}
     for field in ARRAY_FIELDS:
         if field not in obj:
@@ -160,6 +167,13 @@ def _batch(obj: Any, loc: Loc, limits: TelemetryLimits, *, valve_id: str | None)
         raise InvalidInput(
             f"t must be strictly increasing: t[{index}] = {float(t[index])!r} is not after "
             f"t[{index - 1}] = {float(t[index - 1])!r}", loc=(*loc, "t", index), type_="not_increasing")
+    ahead = t > limits.max_t_s
+    if ahead.any():
+        index = int(np.argmax(ahead))
+        raise InvalidInput(
+            f"t[{index}] = {float(t[index])!r} s is more than {limits.future_tolerance_s:g} s ahead "
+            f"of the server's clock ({limits.max_t_s - limits.future_tolerance_s:.3f} s, Unix time)",
+            loc=(*loc, "t", index), type_="future_time")
     _check_band(arrays["command_ma"], limits.command_ma_min, limits.command_ma_max,
                 (*loc, "command_ma"), "mA", "NAMUR NE 43: a 4-20 mA loop signal fault")
     _check_band(arrays["position_deg"], limits.position_deg_min, limits.position_deg_max,
@@ -167,6 +181,24 @@ def _batch(obj: Any, loc: Loc, limits: TelemetryLimits, *, valve_id: str | None)
     return ParsedBatch(valve_id=valve_id, batch_id=batch_id, t_s=t,
                           command_ma=arrays["command_ma"], position_deg=arrays["position_deg"],
                           loc=tuple(loc))
+
+
+def _valid_batch_id(batch_id: Any) -> bool:
+    return (isinstance(batch_id, str) and 1 <= len(batch_id) <= MAX_BATCH_ID_LENGTH
+            and TEXT_RE.fullmatch(batch_id) is not None)
+
+
+def _check_valve_batches(batches: list[ParsedBatch], limits: TelemetryLimits) -> list[ParsedBatch]:
+    """413 for a request that carries more than ``max_valve_batches`` batches of one valve."""
+    counts: dict[str, int] = {}
+    for b in batches:
+        counts[b.valve_id] = counts.get(b.valve_id, 0) + 1
+        if counts[b.valve_id] > limits.max_valve_batches:
+            raise PayloadTooLarge(
+                f"valve {b.valve_id!r} has more than {limits.max_valve_batches} batches in this "
+                "request, the most one request may carry for one valve; merge them or send them "
+                "in later requests", loc=(*b.loc, "valve_id"))
+    return batches
 
 
 def parse_valve_batch(body: bytes, valve_id: str, limits: TelemetryLimits) -> ParsedBatch:
@@ -181,14 +213,14 @@ def parse_fleet_batches(body: bytes, limits: TelemetryLimits) -> list[ParsedBatc
     """Body of ``POST /telemetry``: ``{"batches": [...]}``; every batch is validated."""
     fast = _fast_batches(body, limits, valve_id=None)
     if fast is not None:
-        return fast
+        return _check_valve_batches(fast, limits)
     obj = _loads(body)
     if not isinstance(obj, dict) or "batches" not in obj:
         raise InvalidInput('the body must be a JSON object {"batches": [...]}', loc=("body",),
                            type_="missing")
     unknown = sorted(set(obj) - {"batches"})
     if unknown:
-        raise InvalidInput(f"unknown field {unknown[0]!r}", loc=("body", unknown[0]),
+        raise InvalidInput(f"unknown field {echo(unknown[0])}", loc=("body", unknown[0][:64]),
                            type_="extra_forbidden")
     batches = obj["batches"]
     if not isinstance(batches, list) or not batches:
@@ -198,8 +230,8 @@ def parse_fleet_batches(body: bytes, limits: TelemetryLimits) -> list[ParsedBatc
         raise PayloadTooLarge(
             f"batches has {len(batches)} entries; a request holds at most {limits.max_batches}",
             loc=("body", "batches"))
-    return [_batch(item, ("body", "batches", i), limits, valve_id=None)
-            for i, item in enumerate(batches)]
+    return _check_valve_batches([_batch(item, ("body", "batches", i), limits, valve_id=None)
+                                 for i, item in enumerate(batches)], limits)
 
 
 # -- the fast path for valid bodies -----------------------------------------------------------------
@@ -238,11 +270,11 @@ def _fast_batches(body: bytes, limits: TelemetryLimits, *,
             if len(keys) != len(set(keys)) or not set(keys) <= allowed:
                 return None
             vid = valve_id if valve_id is not None else item.get("valve_id")
-            if not isinstance(vid, str) or not ID_RE.match(vid):
+            if not isinstance(vid, str) or not ID_RE.fullmatch(vid):
                 return None
             batch_id = item.get("batch_id")
             if batch_id is not None:
-                if not isinstance(batch_id, str) or not 1 <= len(batch_id) <= MAX_BATCH_ID_LENGTH:
+                if not _valid_batch_id(batch_id):
                     return None
                 expected_brackets += batch_id.count("[")
             columns = []
@@ -265,6 +297,8 @@ def _fast_batches(body: bytes, limits: TelemetryLimits, *,
     t, u, y = (np.concatenate([r[2][k] for r in rows]) for k in range(3))
     ends = np.cumsum([r[2][0].size for r in rows])
     if not (np.isfinite(t).all() and np.isfinite(u).all() and np.isfinite(y).all()):
+        return None
+    if t.max() > limits.max_t_s:
         return None
     steps = np.diff(t)
     steps[ends[:-1] - 1] = 1.0  # a batch's first sample need not follow the previous batch's last

@@ -58,9 +58,20 @@ def get_valve(db: Database, *, valve_id: str) -> dict[str, Any]:
         return _view(valve)
 
 
+def reset_valve(db: Database, *, valve_id: str) -> dict[str, Any]:
+    """Discard a valve's filter state, stored batches and prognosis snapshots (its registration
+    stays), so its telemetry starts over: the way out when a logger sent a wrong clock."""
+    with db.write() as session:
+        valve = valves_repo.lock(session, [valve_id]).get(valve_id)
+        if valve is None:
+            raise NotFound(f"valve {valve_id!r} is not registered", loc=("path", "valve_id"))
+        batches, snapshots = telemetry_repo.delete_valve_history(session, valve_id)
+        valves_repo.clear_state(valve)
+        session.flush()
+        return {"valve": _view(valve), "deleted_batches": batches, "deleted_snapshots": snapshots}
+
+
 def list_valves(db: Database, *, site: str | None, sort: str, limit: int, offset: int) -> dict[str, Any]:
-    if sort not in SORTS:
-        raise InvalidInput(f"sort must be one of {', '.join(SORTS)}, was {sort!r}", loc=("query", "sort"))
     with db.read() as session:
         rows, total = valves_repo.list_page(session, site=site, sort=sort, limit=limit, offset=offset)
         return {"items": [_view(v) for v in rows], "total": total, "limit": limit, "offset": offset}

@@ -8,32 +8,39 @@ from app.cli import main
 from app.db.engine import normalize_url
 from app.settings import Settings, UnsafeSettingsError, is_loopback, parse_api_keys
 
+A1, R1, I1, K = "a1" * 8, "r1" * 8, "i1" * 8, "k" * 16
+
 
 def test_api_keys_parse_into_roles():
-    assert parse_api_keys("a1:admin, r1:read,i1:ingest,") == {"a1": "admin", "r1": "read", "i1": "ingest"}
+    assert parse_api_keys(f"{A1}:admin, {R1}:read,{I1}:ingest,") == {A1: "admin", R1: "read", I1: "ingest"}
     assert parse_api_keys("") == {}
 
 
 @pytest.mark.parametrize("spec, fragment", [
-    ("k1:root", "'root'"),
-    ("justakey", "'justakey'"),
-    (":admin", "':admin'"),
-    ("k:read,k:admin", "different role"),
+    (f"{K}:root", "'root'"),
+    ("justakey-justakey", "entry 0 must look like 'key:role' \\(it has no role\\)"),
+    (":admin", "entry 0 must look like 'key:role' \\(it has no key\\)"),
+    (f"{K}:read,{K}:admin", "different role"),
+    (f"{A1}:admin,short-key:read", "entry 1 \\(role 'read'\\) is 9 characters long; keys must have at least 16"),
+    (f"{A1}:admin,{'x' * 15}\x00:read", "entry 1 \\(role 'read'\\) holds a space or control character"),
 ])
-def test_bad_api_keys_name_the_entry(spec, fragment):
-    with pytest.raises(ValueError, match=fragment):
+def test_bad_api_keys_name_the_entry_but_never_the_key(spec, fragment):
+    with pytest.raises(ValueError, match=fragment) as raised:
         parse_api_keys(spec)
+    for key in spec.replace(",", ":").split(":"):
+        if key not in ("admin", "read", "root", ""):
+            assert key not in str(raised.value)
     with pytest.raises(ValueError):
         Settings(api_keys=spec)
 
 
 def test_settings_read_the_environment(monkeypatch):
     monkeypatch.setenv("VALVE_HEALTH_DATABASE_URL", "sqlite:///x.db")
-    monkeypatch.setenv("VALVE_HEALTH_API_KEYS", "s3cret:admin")
+    monkeypatch.setenv("VALVE_HEALTH_API_KEYS", f"{K}:admin")
     monkeypatch.setenv("VALVE_HEALTH_MAX_BODY_BYTES", "4096")
     settings = Settings()
     assert settings.database_url == "sqlite:///x.db"
-    assert settings.api_key_roles == {"s3cret": "admin"}
+    assert settings.api_key_roles == {K: "admin"}
     assert settings.max_body_bytes == 4096
 
 
@@ -42,7 +49,7 @@ def test_settings_refuse_an_open_api_off_loopback_and_so_does_create_app():
 
     with pytest.raises(UnsafeSettingsError, match="'0.0.0.0'"):
         Settings(host="0.0.0.0", api_keys="")
-    Settings(host="0.0.0.0", api_keys="k:admin")
+    Settings(host="0.0.0.0", api_keys=f"{K}:admin")
     copied = Settings().model_copy(update={"host": "0.0.0.0"})  # a copy skips validation
     with pytest.raises(UnsafeSettingsError):
         create_app(copied)
@@ -60,7 +67,7 @@ def test_open_api_refused_off_loopback():
     with pytest.raises(UnsafeSettingsError, match="'0.0.0.0'"):
         Settings(api_keys="").check_safe_to_serve("0.0.0.0")
     Settings(api_keys="").check_safe_to_serve("127.0.0.1")
-    Settings(api_keys="k:admin").check_safe_to_serve("0.0.0.0")
+    Settings(api_keys=f"{K}:admin").check_safe_to_serve("0.0.0.0")
 
 
 def test_serve_command_refuses_to_start_without_keys_on_public_host(monkeypatch, capsys):
@@ -83,3 +90,19 @@ def test_serve_command_refuses_to_start_without_keys_on_public_host(monkeypatch,
 ])
 def test_database_urls_use_psycopg3(url, expected):
     assert normalize_url(url) == expected
+
+
+@pytest.mark.parametrize("command", [["serve", "--port", "8999"], ["worker"], ["migrate"]])
+def test_a_short_key_stops_every_command_with_one_line_naming_the_variable(monkeypatch, capsys, command):
+    monkeypatch.setenv("VALVE_HEALTH_API_KEYS", f"{A1}:admin,tiny-secret:read")
+    from app.settings import get_settings
+
+    get_settings.cache_clear()
+    try:
+        assert main(command) == 2
+    finally:
+        get_settings.cache_clear()
+    err = capsys.readouterr().err
+    assert err == (f"valve-health {command[0]}: VALVE_HEALTH_API_KEYS: API key entry 1 (role 'read') "
+                   "is 11 characters long; keys must have at least 16\n")
+    assert "tiny-secret" not in err and A1 not in err

@@ -22,9 +22,9 @@ CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networki
                  "--disable-component-update", "--disable-sync", "--no-first-run"]
 SCREENSHOTS = Path(__file__).resolve().parents[2] / "artifacts" / "screenshots"
 API = "/api/v1"
-KEYS = "adm:admin,ing:ingest,rd:read"
-ADMIN = {"Authorization": "Bearer adm"}
-INGEST = {"Authorization": "Bearer ing"}
+KEYS = "adm-0123456789abcdef:admin,ing-0123456789abcdef:ingest,rd-0123456789abcdef:read"
+ADMIN = {"Authorization": "Bearer adm-0123456789abcdef"}
+INGEST = {"Authorization": "Bearer ing-0123456789abcdef"}
 
 
 def _require_browser() -> None:

@@ -37,10 +37,10 @@ def _rows(page):
 def test_fleet_lists_valves_and_a_row_updates_live(page, server, telemetry, screenshot):
     telemetry.post(server, "a1")
     telemetry.post(server, "a2")
-    page.goto(f"{server.url}/?token=rd")
+    page.goto(f"{server.url}/?token=rd-0123456789abcdef")
     page.wait_for_selector("#live-state[data-state=live]")
     assert "token" not in page.url  # signed in, and the key is out of the address bar
-    assert page.evaluate("sessionStorage.getItem('valve-health.api-key')") == "rd"
+    assert page.evaluate("sessionStorage.getItem('valve-health.api-key')") == "rd-0123456789abcdef"
     page.wait_for_function("document.querySelectorAll('#fleet-table tbody tr').length === 3")
     b1 = page.locator("tr[data-valve-id=b1]")
     assert b1.get_attribute("data-status") == "no_data"
@@ -72,7 +72,7 @@ def test_fleet_lists_valves_and_a_row_updates_live(page, server, telemetry, scre
 def test_valve_page_draws_its_charts_and_exports_csv(page, server, telemetry, screenshot):
     for _ in range(4):
         telemetry.post(server, "a1", n=250)
-    page.goto(f"{server.url}/valves/a1?token=rd")
+    page.goto(f"{server.url}/valves/a1?token=rd-0123456789abcdef")
     page.wait_for_selector("#live-state[data-state=live]")
     colours = {"#chart-friction": (181, 70, 47), "#chart-wear": (122, 79, 176), "#chart-rul": (217, 122, 0),
                "#chart-fm": (47, 143, 91), "#chart-trace": (47, 111, 173), "#chart-minutes": (47, 111, 173)}
@@ -110,10 +110,10 @@ def test_sign_in_form(page, server, screenshot):
     page.fill("#sign-in input", "wrong")
     page.click("#sign-in button")
     page.wait_for_function("document.querySelector('#sign-in .error').textContent.includes('not known')")
-    page.fill("#sign-in input", "ing")
+    page.fill("#sign-in input", "ing-0123456789abcdef")
     page.click("#sign-in button")
     page.wait_for_function("document.querySelector('#sign-in .error').textContent.includes('ingest')")
-    page.fill("#sign-in input", "rd")
+    page.fill("#sign-in input", "rd-0123456789abcdef")
     page.click("#sign-in button")
     page.wait_for_selector("#fleet-table tbody tr")
     assert form.is_hidden()

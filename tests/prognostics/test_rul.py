@@ -1,5 +1,7 @@
 """RUL distribution: eq. 26 / Algorithm 1 mapping, eq. 20 correction, edge decisions, trend."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -125,3 +127,13 @@ def test_slope_variance_is_the_least_squares_one():
     assert trend.residual_wear_var(slope) == pytest.approx(np.mean(resid**2), rel=1e-9)
     # with every point independent, the slope's variance is sigma^2 / (n var(b))
     assert trend.slope_var(np.mean(resid**2), b.size) == pytest.approx(np.mean(resid**2) * cov[0, 0], rel=1e-9)
+
+
+
+def test_algorithm_1_survives_wear_rates_that_underflow_or_overflow():
+    """Draws far in the tail of log w_b (reachable from extreme models through the API) made
+    the step size divide by zero (w * omega^2 == 0) or never advance (it was inf)."""
+    model = P.model_vector()
+    assert simulate_to_eol(1.0, 5e-324, model, P.min_steady_speed, 1e9) == 1e9
+    assert simulate_to_eol(1.0, 1e308, model, P.min_steady_speed, 1e9) < 1e-300
+    assert simulate_to_eol(1.0, math.inf, model, P.min_steady_speed, 1e9) == 0.0

@@ -12,6 +12,8 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
 from app.api.auth import may, role_for
 from app.api.deps import DbDep, ReadAccess, SettingsDep
+from app.api.openapi import error_responses
+from app.api.routes.valves import NOT_REGISTERED, Offset, Site
 from app.schemas.dashboard import FleetPrognoses, MinuteSummaries, RecentSamples, SessionInfo
 from app.schemas.identifiers import ID_PATTERN
 from app.services import dashboard as service
@@ -21,7 +23,8 @@ ValveId = Annotated[str, Path(pattern=ID_PATTERN)]
 _optional_bearer = HTTPBearer(auto_error=False)
 
 
-@router.get("/session", response_model=SessionInfo)
+@router.get("/session", response_model=SessionInfo, responses=error_responses(
+    429, what={429: "too many unknown keys from this address; wait Retry-After seconds"}))
 def session_info(
     settings: SettingsDep,
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_optional_bearer)],
@@ -37,15 +40,15 @@ def session_info(
 @router.get("/prognoses", response_model=FleetPrognoses)
 def fleet_prognoses(
     _: ReadAccess, db: DbDep,
-    site: Annotated[str | None, Query(max_length=100)] = None,
+    site: Site = None,
     limit: Annotated[int, Query(ge=1, le=1000)] = 1000,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Offset = 0,
 ) -> dict[str, Any]:
     """Every valve with its full latest prognosis, lowest RUL p50 first (valves without one last)."""
     return service.fleet_prognoses(db, site=site, limit=limit, offset=offset)
 
 
-@router.get("/valves/{valve_id}/samples", response_model=RecentSamples)
+@router.get("/valves/{valve_id}/samples", response_model=RecentSamples, responses=NOT_REGISTERED)
 def recent_samples(
     valve_id: ValveId, _: ReadAccess, db: DbDep,
     seconds: Annotated[float, Query(gt=0, le=3600, description="how far back from the last sample, s")] = 120.0,
@@ -55,7 +58,7 @@ def recent_samples(
     return service.recent_samples(db, valve_id=valve_id, seconds=seconds)
 
 
-@router.get("/valves/{valve_id}/minutes", response_model=MinuteSummaries)
+@router.get("/valves/{valve_id}/minutes", response_model=MinuteSummaries, responses=NOT_REGISTERED)
 def minutes(
     valve_id: ValveId, _: ReadAccess, db: DbDep,
     seconds: Annotated[float, Query(gt=0, le=7 * 86400,

@@ -3,13 +3,16 @@ filter runs in the ingestion thread pool, so large batches never block the event
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from concurrent.futures import Executor
-from typing import Annotated
+from typing import Annotated, Any
 
-from fastapi import APIRouter, Path, Request
+from fastapi import APIRouter, HTTPException, Path, Request, status
 
-from app.api.blocking import JSONBytes, run_blocking
-from app.api.deps import authorize_request, read_body
+from app.api.blocking import IngestAdmission, JSONBytes, run_blocking
+from app.api.deps import authorize_request
+from app.api.openapi import error_responses
 from app.db.engine import Database
 from app.schemas.identifiers import ID_PATTERN
 from app.schemas.telemetry import FleetTelemetryIn, FleetTelemetryOut, TelemetryIn, TelemetryOut
@@ -39,55 +42,66 @@ def _inline(node, ref: str, target):
     return node
 
 
-# The two ingestion routes take the Request and call the checks themselves (``_accept``:
-# authorize_request, read_body) instead of declaring them as dependencies: FastAPI's dependency resolution costs
-# ~0.7 ms a request, a fifth of a 600-sample batch end to end. They also answer with orjson
-# bytes (JSONBytes) instead of validating the response model; tests check the documents
-# against TelemetryOut / FleetTelemetryOut. The path parameter keeps its pattern.
+# The two ingestion routes take the Request and call the checks themselves (``_ingest``:
+# authorize_request, the body) instead of declaring them as dependencies: FastAPI's dependency
+# resolution costs ~0.7 ms a request, a fifth of a 600-sample batch end to end. (The key itself
+# and the body's size and type were checked by the request guard before the route ran.) They
+# also answer with orjson bytes (JSONBytes) instead of validating the response model; tests
+# check the documents against TelemetryOut / FleetTelemetryOut. The path parameter keeps its
+# pattern.
 _SECURITY = {"security": [{"HTTPBearer": []}]}
+_RESPONSES = error_responses(401, 403, 404, 409, 413, 415, 422, 429, what={
+    403: "the key's role may not ingest",
+    404: "the valve is not registered",
+    409: "a batch does not start after its valve's last accepted sample",
+    413: "body, a batch, or one valve's batches in the request too large",
+    429: "the ingestion queue is full, or too many unknown keys from this address; see Retry-After",
+})
+
+Work = Callable[[bytes, TelemetryLimits, Database, Executor], dict[str, Any]]
 
 
-async def _accept(request: Request) -> tuple[bytes, TelemetryLimits, Database, Executor]:
-    """Authorize an ingestion request and read its body -> (body, limits, database, the
-    prognostics executor)."""
+async def _ingest(request: Request, work: Work) -> JSONBytes:
+    """Authorize an ingestion request, read its body, admit it to the ingestion pool (or 429)
+    and run ``work(body, limits, database, prognostics executor)`` there."""
     settings: Settings = request.app.state.settings
     authorize_request(request, "ingest")
-    body = await read_body(request, settings.max_body_bytes)
-    return body, TelemetryLimits.from_settings(settings), request.app.state.db, request.app.state.prognostics_executor
+    limits = TelemetryLimits.from_settings(settings, now_s=time.time())
+    body = await request.body()
+    admission: IngestAdmission = request.app.state.ingest_admission
+    if not admission.admit(len(body)):
+        raise HTTPException(status.HTTP_429_TOO_MANY_REQUESTS,
+                            f"the ingestion queue holds {admission.queued_bytes} bytes of telemetry, "
+                            f"more than VALVE_HEALTH_MAX_QUEUED_INGEST_BYTES allows with this request; "
+                            "retry later", headers={"Retry-After": str(admission.RETRY_AFTER_S)})
+    state = request.app.state
+    try:
+        return JSONBytes(await run_blocking(
+            request, lambda: work(body, limits, state.db, state.prognostics_executor)))
+    finally:
+        admission.release(len(body))
 
 
 @router.post("/valves/{valve_id}/telemetry", response_model=TelemetryOut,
-             openapi_extra={**_body_doc(TelemetryIn), **_SECURITY},
-             responses={401: {"description": "missing or unknown API key"},
-                        403: {"description": "the key's role may not ingest"},
-                        409: {"description": "batch not after the last accepted sample"},
-                        413: {"description": "body or batch too large"}})
+             openapi_extra={**_body_doc(TelemetryIn), **_SECURITY}, responses=_RESPONSES)
 async def post_valve_telemetry(valve_id: ValveId, request: Request) -> JSONBytes:
-    body, limits, db, executor = await _accept(request)
-
-    def work() -> dict:
+    def work(body: bytes, limits: TelemetryLimits, db: Database, executor: Executor) -> dict:
         batch = parse_valve_batch(body, valve_id, limits)
         (result,) = ingest_batches(db, [batch], valve_loc=("path", "valve_id"), executor=executor)
         return {"accepted": result["accepted"], "duplicate": result["duplicate"],
                 "prognosis": result["prognosis"]}
 
-    return JSONBytes(await run_blocking(request, work))
+    return await _ingest(request, work)
 
 
 @router.post("/telemetry", response_model=FleetTelemetryOut,
-             openapi_extra={**_body_doc(FleetTelemetryIn), **_SECURITY},
-             responses={401: {"description": "missing or unknown API key"},
-                        403: {"description": "the key's role may not ingest"},
-                        409: {"description": "a batch is not after its valve's last accepted sample"},
-                        413: {"description": "body or a batch too large"}})
+             openapi_extra={**_body_doc(FleetTelemetryIn), **_SECURITY}, responses=_RESPONSES)
 async def post_fleet_telemetry(request: Request) -> JSONBytes:
     """All batches are validated and applied in one transaction: one bad batch rejects the request."""
-    body, limits, db, executor = await _accept(request)
-
-    def work() -> dict:
+    def work(body: bytes, limits: TelemetryLimits, db: Database, executor: Executor) -> dict:
         batches = parse_fleet_batches(body, limits)
         results = ingest_batches(db, batches, executor=executor)
         return {"accepted": sum(r["accepted"] for r in results),
                 "duplicates": sum(1 for r in results if r["duplicate"]), "results": results}
 
-    return JSONBytes(await run_blocking(request, work))
+    return await _ingest(request, work)

@@ -2,24 +2,32 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 from fastapi import APIRouter, Path, Query, Response, status
 
 from app.api.deps import AdminAccess, DbDep, ReadAccess
+from app.api.openapi import error_responses
+from app.api.strict_json_route import StrictJSONRoute
+from app.schemas.identifiers import ID_PATTERN, MAX_OFFSET, TEXT_PATTERN
 from app.schemas.maintenance import EventIn, EventOut, EventPage
 from app.schemas.prognosis import History, Prognosis
-from app.schemas.identifiers import ID_PATTERN
-from app.schemas.valve import ValveIn, ValveOut, ValvePage
+from app.schemas.valve import ValveIn, ValveOut, ValvePage, ValveReset
 from app.services import maintenance as maintenance_service
 from app.services import valves as service
 
-router = APIRouter(prefix="/valves", tags=["valves"])
+router = APIRouter(prefix="/valves", tags=["valves"], route_class=StrictJSONRoute)
 ValveId = Annotated[str, Path(pattern=ID_PATTERN)]
+Site = Annotated[str | None, Query(max_length=100, pattern=TEXT_PATTERN, description="only valves of this site")]
+Offset = Annotated[int, Query(ge=0, le=MAX_OFFSET)]
+SortKey = Literal[service.SORTS]  # type: ignore[valid-type]
+NOT_REGISTERED = error_responses(404, what={404: "the valve is not registered"})
 
 
 @router.put("/{valve_id}", response_model=ValveOut,
-            responses={201: {"model": ValveOut, "description": "registered"}})
+            responses={201: {"model": ValveOut, "description": "registered"},
+                       **error_responses(409, what={409: "registered concurrently by another request; retry"}),
+                       **error_responses(422, what={422: "invalid field, or model_id is not a known model"})})
 def put_valve(valve_id: ValveId, body: ValveIn, _: AdminAccess, db: DbDep, response: Response) -> dict:
     view, created = service.put_valve(db, valve_id=valve_id, model_id=body.model_id, label=body.label,
                                       site=body.site)
@@ -35,26 +43,36 @@ def get_valve(valve_id: ValveId, _: ReadAccess, db: DbDep) -> dict:
 @router.get("", response_model=ValvePage)
 def list_valves(
     _: ReadAccess, db: DbDep,
-    site: Annotated[str | None, Query(max_length=100)] = None,
-    sort: Annotated[str, Query(description="valve_id, rul (p50), rul_p10, usage_time_s or site; "
-                                           "prefix - for descending; nulls last")] = "valve_id",
+    site: Site = None,
+    sort: Annotated[SortKey, Query(description="valve_id, rul (RUL p50), rul_p10, usage_time_s or "
+                                               "site; a - prefix sorts descending (ties by valve_id "
+                                               "in the same direction); valves without a prognosis "
+                                               "last")] = "valve_id",
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Offset = 0,
 ) -> dict:
     return service.list_valves(db, site=site, sort=sort, limit=limit, offset=offset)
 
 
-@router.get("/{valve_id}/prognosis", response_model=Prognosis)
+@router.post("/{valve_id}/reset", response_model=ValveReset, responses=NOT_REGISTERED)
+def reset_valve(valve_id: ValveId, _: AdminAccess, db: DbDep) -> dict:
+    """Discard the valve's filter state, stored batches and prognosis snapshots; its
+    registration stays and its telemetry starts over (e.g. after a logger sent a wrong clock)."""
+    return service.reset_valve(db, valve_id=valve_id)
+
+
+@router.get("/{valve_id}/prognosis", response_model=Prognosis,
+            responses=error_responses(404, what={404: "the valve is not registered, or has no prognosis yet"}))
 def get_prognosis(valve_id: ValveId, _: ReadAccess, db: DbDep) -> dict:
     return service.get_prognosis(db, valve_id=valve_id)
 
 
-@router.get("/{valve_id}/history", response_model=History)
+@router.get("/{valve_id}/history", response_model=History, responses=NOT_REGISTERED)
 def get_history(
     valve_id: ValveId, _: ReadAccess, db: DbDep,
-    since: Annotated[float | None, Query(description="only snapshots with last_t > since (telemetry "
-                                                     "clock, s)")] = None,
-    life: Annotated[int | None, Query(ge=1, description="only this life's snapshots")] = None,
+    since: Annotated[float | None, Query(ge=-1e300, le=1e300, description="only snapshots with "
+                                         "last_t > since (telemetry clock, s)")] = None,
+    life: Annotated[int | None, Query(ge=1, le=2**31 - 1, description="only this life's snapshots")] = None,
     limit: Annotated[int, Query(ge=1, le=10_000)] = 1000,
 ) -> dict:
     return service.history(db, valve_id=valve_id, since=since, life=life, limit=limit)

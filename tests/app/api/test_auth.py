@@ -6,8 +6,8 @@ import pytest
 
 from tests.app.conftest import API, model_body
 
-KEYS = "adm:admin,ing:ingest,rd:read"
-ROLE_KEY = {"admin": "adm", "ingest": "ing", "read": "rd"}
+KEYS = "adm-0123456789abcdef:admin,ing-0123456789abcdef:ingest,rd-0123456789abcdef:read"
+ROLE_KEY = {"admin": "adm-0123456789abcdef", "ingest": "ing-0123456789abcdef", "read": "rd-0123456789abcdef"}
 
 # (method, path, body, kind of endpoint, status for a role that may call it); the telemetry
 # bodies carry a batch_id so that a second allowed caller gets a duplicate, not a stale batch
@@ -33,7 +33,7 @@ ALLOWED = {"admin": {"admin"}, "ingest": {"ingest", "admin"}, "read": {"read", "
 @pytest.fixture
 def secured(make_client):
     client = make_client(api_keys=KEYS)
-    headers = {"Authorization": "Bearer adm"}
+    headers = {"Authorization": "Bearer adm-0123456789abcdef"}
     assert client.put(f"{API}/models/m1", json=model_body(), headers=headers).status_code == 201
     assert client.put(f"{API}/valves/v1", json={"model_id": "m1"}, headers=headers).status_code == 201
     return client
@@ -51,17 +51,17 @@ def test_each_endpoint_checks_roles(secured, method, path, body, kind, allowed_s
     assert response.status_code == 401, response.text
     assert response.headers["www-authenticate"] == "Bearer"
     assert _call(secured, method, path, body, key="nope").status_code == 401
-    assert _call(secured, method, path, body, key="adm", scheme="Basic").status_code == 401
+    assert _call(secured, method, path, body, key="adm-0123456789abcdef", scheme="Basic").status_code == 401
     for role, key in ROLE_KEY.items():
         status = _call(secured, method, path, body, key=key).status_code
         assert status == (allowed_status if role in ALLOWED[kind] else 403), (role, status)
 
 
 def test_wrong_role_changes_nothing(secured):
-    response = _call(secured, "PUT", f"{API}/models/m1", model_body(friction=2.0), key="rd")
+    response = _call(secured, "PUT", f"{API}/models/m1", model_body(friction=2.0), key="rd-0123456789abcdef")
     assert response.status_code == 403
     assert "'read'" in response.json()["detail"]
-    assert _call(secured, "GET", f"{API}/models/m1", None, key="rd").json()["version"] == 1
+    assert _call(secured, "GET", f"{API}/models/m1", None, key="rd-0123456789abcdef").json()["version"] == 1
 
 
 def test_healthz_is_open(secured):
@@ -83,11 +83,11 @@ def test_one_authorization_function_for_every_caller():
 
     settings = Settings(api_keys=KEYS)
     assert settings.api_key_roles is Settings(api_keys=KEYS).api_key_roles  # parsed once per spec
-    assert [role_for(settings, k) for k in ("adm", "ing", "rd", "nope", None)] == ["admin", "ingest", "read",
+    assert [role_for(settings, k) for k in ("adm-0123456789abcdef", "ing-0123456789abcdef", "rd-0123456789abcdef", "nope", None)] == ["admin", "ingest", "read",
                                                                                   None, None]
-    assert authorize(settings, "rd", "read").role == "read"
-    for key, kind, status in ((None, "read", 401), ("nope", "read", 401), ("ing", "read", 403),
-                              ("rd", "admin", 403)):
+    assert authorize(settings, "rd-0123456789abcdef", "read").role == "read"
+    for key, kind, status in ((None, "read", 401), ("nope", "read", 401), ("ing-0123456789abcdef", "read", 403),
+                              ("rd-0123456789abcdef", "admin", 403)):
         with pytest.raises(HTTPException) as exc:
             authorize(settings, key, kind)
         assert exc.value.status_code == status, (key, kind)

@@ -10,13 +10,13 @@ import pytest
 
 from tests.app.conftest import API
 
-KEYS = "adm:admin,ing:ingest,rd:read"
+KEYS = "adm-0123456789abcdef:admin,ing-0123456789abcdef:ingest,rd-0123456789abcdef:read"
 
 
 def test_session_reports_what_a_key_may_do(make_client):
     client = make_client(api_keys=KEYS)
     assert client.get(f"{API}/session").json() == {"auth_required": True, "role": None, "can_read": False}
-    for key, role, can_read in (("rd", "read", True), ("adm", "admin", True), ("ing", "ingest", False),
+    for key, role, can_read in (("rd-0123456789abcdef", "read", True), ("adm-0123456789abcdef", "admin", True), ("ing-0123456789abcdef", "ingest", False),
                                 ("nope", None, False)):
         response = client.get(f"{API}/session", headers={"Authorization": f"Bearer {key}"})
         assert response.status_code == 200
@@ -31,8 +31,8 @@ def test_session_on_an_open_api(client):
 def test_reads_need_a_read_role(make_client, path, status):
     client = make_client(api_keys=KEYS)
     assert client.get(path).status_code == 401
-    assert client.get(path, headers={"Authorization": "Bearer ing"}).status_code == 403
-    assert client.get(path, headers={"Authorization": "Bearer rd"}).status_code == status  # no valve v1
+    assert client.get(path, headers={"Authorization": "Bearer ing-0123456789abcdef"}).status_code == 403
+    assert client.get(path, headers={"Authorization": "Bearer rd-0123456789abcdef"}).status_code == status  # no valve v1
 
 
 def test_fleet_prognoses_in_full_lowest_rul_first(registered, samples):

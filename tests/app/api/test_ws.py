@@ -20,9 +20,9 @@ from websockets.sync.client import connect
 from tests.app.conftest import API, model_body
 from tests.live_server import serve
 
-KEYS = "adm:admin,ing:ingest,rd:read"
-ADMIN = {"Authorization": "Bearer adm"}
-INGEST = {"Authorization": "Bearer ing"}
+KEYS = "adm-0123456789abcdef:admin,ing-0123456789abcdef:ingest,rd-0123456789abcdef:read"
+ADMIN = {"Authorization": "Bearer adm-0123456789abcdef"}
+INGEST = {"Authorization": "Bearer ing-0123456789abcdef"}
 PUSH_WITHIN_S = 1.0
 
 
@@ -57,7 +57,7 @@ def fleet(servers, db):
 
 
 @contextmanager
-def _ws(server, token="rd", **filters):
+def _ws(server, token="rd-0123456789abcdef", **filters):
     query = "&".join(f"{k}={v}" for k, v in {"token": token, **filters}.items() if v is not None)
     with connect(f"{server.ws_url}{API}/ws?{query}", open_timeout=5, close_timeout=1) as ws:
         hello = json.loads(ws.recv(timeout=2))
@@ -84,12 +84,12 @@ def _nothing_more(ws, wait_s=0.4):
 
 
 def test_refused_without_a_read_key_before_any_data(fleet):
-    for token, status in ((None, 401), ("", 401), ("nope", 401), ("ing", 403)):
+    for token, status in ((None, 401), ("", 401), ("nope", 401), ("ing-0123456789abcdef", 403)):
         query = "" if token is None else f"?token={token}"
         with pytest.raises(InvalidStatus) as refused:
             connect(f"{fleet.ws_url}{API}/ws{query}", open_timeout=5)
         assert refused.value.response.status_code == status, token
-    for token in ("rd", "adm"):
+    for token in ("rd-0123456789abcdef", "adm-0123456789abcdef"):
         with _ws(fleet, token=token):
             pass
 
@@ -101,7 +101,7 @@ def test_open_api_needs_no_token(servers):
 
 def test_bad_filter_is_refused(fleet):
     with pytest.raises(InvalidStatus):
-        connect(f"{fleet.ws_url}{API}/ws?token=rd&valve_id=bad%20id", open_timeout=5)
+        connect(f"{fleet.ws_url}{API}/ws?token=rd-0123456789abcdef&valve_id=bad%20id", open_timeout=5)
 
 
 def test_prognosis_pushed_after_post(fleet, samples):
@@ -163,7 +163,7 @@ def test_fan_out_to_another_process(fleet, database_url, samples, tmp_path):
                 if process.poll() is not None or time.monotonic() > deadline:
                     raise AssertionError((tmp_path / "serve.log").read_text()) from None
                 time.sleep(0.2)
-        with connect(f"ws://127.0.0.1:{port}{API}/ws?token=rd", open_timeout=5) as ws:
+        with connect(f"ws://127.0.0.1:{port}{API}/ws?token=rd-0123456789abcdef", open_timeout=5) as ws:
             assert json.loads(ws.recv(timeout=2))["type"] == "hello"
             result = _post(fleet, samples, 0, 100)
             assert _recv(ws)["prognosis"] == result["prognosis"]
@@ -177,7 +177,7 @@ def _raw_websocket(server, rcvbuf=4096) -> socket.socket:
     sock = socket.socket()
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
     sock.connect((server.host, server.port))
-    sock.sendall((f"GET {API}/ws?token=rd HTTP/1.1\r\nHost: {server.host}:{server.port}\r\n"
+    sock.sendall((f"GET {API}/ws?token=rd-0123456789abcdef HTTP/1.1\r\nHost: {server.host}:{server.port}\r\n"
                   "Upgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Version: 13\r\n"
                   "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n\r\n").encode())
     head = b""
@@ -268,3 +268,126 @@ def test_large_prognosis_travels_by_reference(postgres_url, monkeypatch, samples
             message = _recv(ws)
             assert message["site"] == "north"
             assert message["prognosis"] == result["prognosis"]
+
+
+def _refusal(url, **kwargs):
+    with pytest.raises(InvalidStatus) as refused:
+        connect(url, open_timeout=5, **kwargs)
+    response = refused.value.response
+    return response.status_code, json.loads(response.body)["detail"][0]["msg"], response.headers
+
+
+def test_a_bearer_header_opens_the_stream_without_a_key_in_the_url(fleet):
+    with connect(f"{fleet.ws_url}{API}/ws", additional_headers={"Authorization": "Bearer rd-0123456789abcdef"},
+                 open_timeout=5) as ws:
+        assert json.loads(ws.recv(timeout=2))["type"] == "hello"
+    status, msg, _ = _refusal(f"{fleet.ws_url}{API}/ws", additional_headers={"Authorization": "Bearer ing-0123456789abcdef"})
+    assert (status, msg) == (403, "role 'ingest' may not do this; it needs one of read, admin")
+
+
+def test_refusals_say_why(fleet):
+    assert _refusal(f"{fleet.ws_url}{API}/ws") == (
+        401, "missing API key: send Authorization: Bearer KEY or connect with ?token=KEY", ANY_HEADERS)
+    assert _refusal(f"{fleet.ws_url}{API}/ws?token=nope-nope-nope-nope")[:2] == (401, "unknown API key")
+
+
+class _AnyHeaders:
+    def __eq__(self, other):
+        return True
+
+
+ANY_HEADERS = _AnyHeaders()
+
+
+def test_connections_are_capped_per_key_and_overall(servers):
+    server = servers(ws_max_connections_per_key=2, ws_max_connections=3)
+    with _ws(server), _ws(server):
+        status, msg, headers = _refusal(f"{server.ws_url}{API}/ws?token=rd-0123456789abcdef")
+        assert (status, msg) == (429, "this key already holds 2 live connections, the most one key may; close one first")
+        assert headers["Retry-After"] == "5"
+        with _ws(server, token="adm-0123456789abcdef"):
+            status, msg, _ = _refusal(f"{server.ws_url}{API}/ws?token=adm-0123456789abcdef")
+            assert (status, msg) == (429, "the server holds its maximum of 3 live connections; retry later")
+    deadline = time.monotonic() + 5
+    while server.app.state.events.subscribers and time.monotonic() < deadline:
+        time.sleep(0.02)
+    with _ws(server), _ws(server):  # closed connections free their places
+        pass
+
+
+def test_a_browser_origin_must_be_the_service_or_an_allowed_one(servers):
+    server = servers(ws_allowed_origins="https://dash.example.com, http://10.0.0.5:8080")
+    url = f"{server.ws_url}{API}/ws?token=rd-0123456789abcdef"
+    status, msg, _ = _refusal(url, origin="https://evil.example.com")
+    assert (status, msg) == (403, "origin 'https://evil.example.com' may not open this WebSocket; "
+                                  "VALVE_HEALTH_WS_ALLOWED_ORIGINS lists the allowed ones")
+    for origin in (server.url, "https://dash.example.com", "http://10.0.0.5:8080"):
+        with connect(url, origin=origin, open_timeout=5) as ws:
+            assert json.loads(ws.recv(timeout=2))["type"] == "hello"
+
+
+def test_failed_keys_on_the_websocket_count_against_the_address(servers):
+    server = servers(auth_failures_per_minute=2)
+    for k in range(2):
+        assert _refusal(f"{server.ws_url}{API}/ws?token=guess-{k:016d}")[0] == 401
+    status, msg, headers = _refusal(f"{server.ws_url}{API}/ws?token=rd-0123456789abcdef")
+    assert status == 429 and msg.startswith("too many unknown API keys from this address")
+    assert 1 <= int(headers["Retry-After"]) <= 60
+
+
+@pytest.mark.slow
+def test_no_key_reaches_the_server_log(database_url, tmp_path):
+    """``valve-health serve`` at log level info (uvicorn's access log on): dashboard and WebSocket
+    URLs with ?token=, accepted and refused, for every role, leave no key in its output."""
+    import httpx
+
+    sock = socket.socket()
+    sock.bind(("127.0.0.1", 0))
+    port = sock.getsockname()[1]
+    sock.close()
+    env = {**os.environ, "VALVE_HEALTH_DATABASE_URL": database_url, "VALVE_HEALTH_API_KEYS": KEYS}
+    log = tmp_path / "serve.log"
+    process = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--no-worker", "--port", str(port),
+                                "--log-level", "info"], env=env, stdout=open(log, "wb"), stderr=subprocess.STDOUT)
+    keys = [entry.split(":")[0] for entry in KEYS.split(",")] + ["wrong-key-0123456789"]
+    base = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=1).close()
+                break
+            except OSError:
+                if process.poll() is not None or time.monotonic() > deadline:
+                    raise AssertionError(log.read_text()) from None
+                time.sleep(0.2)
+        for key in keys:
+            assert httpx.get(f"{base}/?token={key}").status_code == 200
+            httpx.get(f"{base}/valves/v1?x=1&token={key}")
+            httpx.get(f"{base}{API}/valves?token={key}", headers={"Authorization": f"Bearer {key}"})
+            try:
+                with connect(f"ws://127.0.0.1:{port}{API}/ws?token={key}", open_timeout=5) as ws:
+                    ws.recv(timeout=2)
+            except InvalidStatus:
+                pass
+    finally:
+        process.terminate()
+        process.wait(15)
+    text = log.read_text()
+    assert "GET /?token=REDACTED HTTP/1.1" in text  # the access log is on
+    assert "WebSocket /api/v1/ws?token=REDACTED" in text
+    for key in keys:
+        assert key not in text
+
+
+@pytest.mark.parametrize("line, expected", [
+    ('127.0.0.1:5 - "GET /?token=abc HTTP/1.1" 200', '127.0.0.1:5 - "GET /?token=REDACTED HTTP/1.1" 200'),
+    ("GET /ws?valve_id=v1&token=abc&site=n", "GET /ws?valve_id=v1&token=REDACTED&site=n"),
+    ("GET /ws?TOKEN%3Dabc", "GET /ws?TOKEN%3DREDACTED"),
+    ("Authorization: Bearer abc.def", "Authorization: Bearer REDACTED"),
+    ("no key here: tokens=3", "no key here: tokens=3"),
+])
+def test_redaction_of_one_line(line, expected):
+    from app.log_redaction import redact
+
+    assert redact(line) == expected

@@ -11,10 +11,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from app.errors import ServiceError
-from app.services.telemetry_body import TelemetryLimits, _batch, _loads, parse_fleet_batches, parse_valve_batch
+from app.services.telemetry_body import (
+    TelemetryLimits, _batch, _check_valve_batches, _loads, parse_fleet_batches, parse_valve_batch,
+)
 from app.settings import Settings
 
-LIMITS = TelemetryLimits.from_settings(Settings(max_batch_samples=50))
+NOW_S = 2e9  # the server's clock in these tests (2033)
+LIMITS = TelemetryLimits.from_settings(Settings(max_batch_samples=50, max_valve_batches_per_request=4),
+                                       now_s=NOW_S)
 
 MUTATIONS = {
     "none": lambda b, i: None,
@@ -29,6 +33,10 @@ MUTATIONS = {
     "too many samples": lambda b, i: b.__setitem__("t", list(range(60))),
     "bad valve id": lambda b, i: b.__setitem__("valve_id", "no spaces"),
     "bad batch id": lambda b, i: b.__setitem__("batch_id", ""),
+    "NUL in batch id": lambda b, i: b.__setitem__("batch_id", "b\x00"),
+    "newline after valve id": lambda b, i: b.__setitem__("valve_id", "v1\n"),
+    "future time": lambda b, i: b["t"].__setitem__(-1, 1e308),
+    "just past the tolerance": lambda b, i: b["t"].__setitem__(-1, NOW_S + 3600.5),
     "unknown field": lambda b, i: b.__setitem__("extra", 1),
     "not an object": lambda b, i: b.clear() or b.update({"__list__": True}),
 }
@@ -47,8 +55,8 @@ def _body(n_batches: int, lengths: list[int], offsets: list[float]) -> dict:
 
 
 def _reference(raw: bytes):
-    return [_batch(item, ("body", "batches", i), LIMITS, valve_id=None)
-            for i, item in enumerate(orjson.loads(raw)["batches"])]
+    return _check_valve_batches([_batch(item, ("body", "batches", i), LIMITS, valve_id=None)
+                                 for i, item in enumerate(orjson.loads(raw)["batches"])], LIMITS)
 
 
 def _outcome(fn):
@@ -61,7 +69,7 @@ def _outcome(fn):
 
 
 @settings(max_examples=150, deadline=None)
-@given(n_batches=st.integers(1, 6), lengths=st.lists(st.integers(1, 8), min_size=1, max_size=4),
+@given(n_batches=st.integers(1, 15), lengths=st.lists(st.integers(1, 8), min_size=1, max_size=4),
        offsets=st.lists(st.floats(-1e6, 1e9), min_size=1, max_size=3),
        mutations=st.lists(st.tuples(st.integers(0, 5), st.sampled_from(sorted(MUTATIONS)), st.integers(0, 20)),
                           max_size=3))
@@ -152,17 +160,53 @@ def test_raw_fleet_bodies_like_the_reference(name):
     assert _outcome(lambda: parse_fleet_batches(raw, LIMITS)) == _outcome(reference)
 
 
-def test_duplicate_top_level_key_is_not_taken_from_the_first():
-    raw = (b'{"batches": [{"valve_id": "v1", "t": [1], "command_ma": [4], "position_deg": [0]}], '
-           b'"batches": [{"valve_id": "v2", "t": [1], "command_ma": [4], "position_deg": [0]}]}')
-    assert [b.valve_id for b in parse_fleet_batches(raw, LIMITS)] == ["v2"]  # as orjson reads it
+def test_a_repeated_key_is_refused_wherever_it_is():
+    one = b'{"valve_id": "v1", "t": [1], "command_ma": [4], "position_deg": [0]}'
+    for raw, key in ((b'{"batches": [' + one + b'], "batches": [' + one + b']}', "batches"),
+                     (b'{"batches": [' + one[:-1] + b', "t": [2]}]}', "t")):
+        outcome = _outcome(lambda: parse_fleet_batches(raw, LIMITS))
+        assert outcome == ("error", "InvalidInput", [{
+            "msg": f"key {key!r} appears more than once in one JSON object", "type": "json_duplicate_key",
+            "loc": ["body", key]}])
+
+
+def test_future_times_are_refused_naming_the_sample_and_old_history_is_not():
+    body = {"t": [NOW_S - 1e9, NOW_S, NOW_S + 3600.0, NOW_S + 3600.001], "command_ma": [4.0] * 4,
+            "position_deg": [1.0] * 4}
+    assert _outcome(lambda: [parse_valve_batch(orjson.dumps(body), "v1", LIMITS)]) == ("error", "InvalidInput", [{
+        "msg": f"t[3] = {NOW_S + 3600.001!r} s is more than 3600 s ahead of the server's clock "
+               f"({NOW_S:.3f} s, Unix time)", "type": "future_time", "loc": ["body", "t", 3]}])
+    body = {key: values[:3] for key, values in body.items()}
+    assert parse_valve_batch(orjson.dumps(body), "v1", LIMITS).n == 3
+
+
+def test_one_valve_may_have_at_most_the_per_valve_batch_cap_in_a_request():
+    body = _body(1, [2], [0.0])
+    batch = body["batches"][0]
+    body["batches"] = [{**batch, "batch_id": f"b{k}", "t": [t + 10.0 * k for t in batch["t"]]} for k in range(5)]
+    body["batches"].insert(2, {**batch, "valve_id": "other"})
+    got = _outcome(lambda: parse_fleet_batches(orjson.dumps(body), LIMITS))
+    assert got == ("error", "PayloadTooLarge", [{
+        "msg": "valve 'v0' has more than 4 batches in this request, the most one request may carry "
+               "for one valve; merge them or send them in later requests", "type": "too_large",
+        "loc": ["body", "batches", 5, "valve_id"]}])
+    body["batches"].pop()
+    assert len(parse_fleet_batches(orjson.dumps(body), LIMITS)) == 5
+
+
+def test_echoed_bad_values_are_cut_to_64_characters():
+    body = {"valve_id": "x" * 1_000_000, "t": [1.0], "command_ma": [4.0], "position_deg": [1.0]}
+    (item,) = _outcome(lambda: parse_fleet_batches(orjson.dumps({"batches": [body]}), LIMITS))[2]
+    assert item["msg"] == ("valve_id must be 1-64 characters of letters, digits and . _ : - (starting "
+                           "with a letter or a digit), was '" + "x" * 63 + "…")
 
 
 def test_plain_bodies_take_the_fast_path_and_doubtful_ones_do_not():
     from app.services.telemetry_body import _fast_batches
 
-    for name in ("plain", "batch id", "null batch id", "uint64"):
+    for name in ("plain", "batch id", "null batch id"):
         assert _fast_batches(RAW[name], LIMITS, valve_id="v1") is not None, name
     for name in ("nested array", "nested at the end", "duplicate key", "duplicate batch id key", "byte-order mark",
+                 "uint64",
                  "escaped bracket in batch id", "big integer", "null sample", "lone surrogate"):
         assert _fast_batches(RAW[name], LIMITS, valve_id="v1") is None, name
