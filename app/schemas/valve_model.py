@@ -100,13 +100,13 @@ class ValveModelIn(_ValveModelFields):  # type: ignore[misc, valid-type]
         if not lo <= nominal <= hi:
             raise PydanticCustomError(
                 "nominal_speed", "the nominal steady speed Vu K / (K^2 + b R) = {nominal} rad/s is "
-                "outside {lo}..{hi} rad/s", {"nominal": f"{nominal:.6g}", "lo": lo, "hi": hi})
+                "outside {lo}..{hi} rad/s", {"nominal": f"{nominal:.4g}", "lo": lo, "hi": hi})
         if not self.min_steady_speed >= MIN_EOL_SPEED_SHARE * nominal:
             raise PydanticCustomError(
-                "eol_speed_share", "min_steady_speed = {value} rad/s is below {share:.0%} of the "
+                "eol_speed_share", "min_steady_speed = {value} rad/s is below {share} of the "
                 "nominal steady speed {nominal} rad/s", {"value": self.min_steady_speed,
-                                                          "share": MIN_EOL_SPEED_SHARE,
-                                                          "nominal": f"{nominal:.6g}"})
+                                                          "share": f"{MIN_EOL_SPEED_SHARE:.0%}",
+                                                          "nominal": f"{nominal:.4g}"})
         return self
 
     def physics(self) -> dict[str, float]:

@@ -434,7 +434,7 @@ def test_echoed_bad_values_are_cut_short(registered):
     # schema-valid once, then a 500 on the first batch (division by zero in the RUL draws)
     ({"inertia": 1e-4, "motor_constant": 1e-3, "resistance": 0.1, "friction": 1e-3, "supply_voltage": 1.0,
       "deadband": 0.0, "min_steady_speed": 1e-4, "position_noise": 9.0}, "Input should be greater than or equal to"),
-    (model_body(motor_constant=0.005, supply_voltage=1.2), "the nominal steady speed Vu K / (K^2 + b R) = 0.0006 rad/s"),
+    (model_body(motor_constant=0.005, supply_voltage=1.2), "the nominal steady speed Vu K / (K^2 + b R) = 0.0006 rad/s is outside 0.01..12.0 rad/s"),
     (model_body(min_steady_speed=0.01), "min_steady_speed = 0.01 rad/s is below 5% of the nominal steady speed"),
 ])
 def test_models_outside_the_envelope_by_more_than_a_decade_are_422(client, physics, fragment):
