@@ -27,9 +27,10 @@ TELEMETRY_PATH = re.compile(r"/api/v1/(?:valves/[^/]+/)?telemetry")
 DOCS_PATHS = ("/docs", "/redoc")
 
 # The dashboard loads only its own scripts, styles and API (fetch and the WebSocket: CSP 3's
-# 'self' covers ws:/wss: of the same host); nothing may frame any page.
-CONTENT_SECURITY_POLICY = ("default-src 'self'; img-src 'self' data:; object-src 'none'; "
-                           "base-uri 'none'; form-action 'self'; frame-ancestors 'none'")
+# 'self' covers ws:/wss: of the same host); uPlot and the pages set element styles inline;
+# nothing may frame any page.
+CONTENT_SECURITY_POLICY = ("default-src 'self'; style-src 'self' 'unsafe-inline'; img-src 'self' data:; "
+                           "object-src 'none'; base-uri 'none'; form-action 'self'; frame-ancestors 'none'")
 # FastAPI's /docs and /redoc pages load their bundle from a CDN and start it inline
 DOCS_CONTENT_SECURITY_POLICY = ("default-src 'self'; script-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net; "
                                 "style-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net https://fonts.googleapis.com; "

@@ -74,7 +74,10 @@ def console() -> Iterator[Console]:
 
 @pytest.fixture
 def page(browser, console):
-    context = browser.new_context(viewport={"width": 1280, "height": 900}, accept_downloads=True)
+    # the harness evaluates its predicates in the page (wait_for_function), which the CSP
+    # forbids; test_pages_keep_their_content_security_policy loads the pages under it
+    context = browser.new_context(viewport={"width": 1280, "height": 900}, accept_downloads=True,
+                                  bypass_csp=True)
     context.set_default_timeout(10_000)
     tab = context.new_page()
     console.watch(tab)

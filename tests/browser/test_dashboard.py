@@ -127,7 +127,7 @@ def test_sign_in_form(page, server, screenshot):
 def test_sort_arrow_marks_the_sorted_column(page, server, telemetry):
     for valve_id, n in (("a1", 600), ("a2", 300), ("b1", 900)):
         telemetry.post(server, valve_id, n=n)
-    page.goto(f"{server.url}/?token=rd")
+    page.goto(f"{server.url}/?token=rd-0123456789abcdef")
     page.wait_for_function("document.querySelectorAll('#fleet-table tbody tr').length === 3")
     # the default order (urgency) is no single column: no arrow, the toolbar says it
     assert page.locator("#fleet-table th.sorted").count() == 0
@@ -148,11 +148,11 @@ def test_sort_arrow_marks_the_sorted_column(page, server, telemetry):
 def test_histogram_bins_every_valve_on_nice_edges(page, server, telemetry):
     for valve_id, n in (("a1", 600), ("a2", 300), ("b1", 900)):
         telemetry.post(server, valve_id, n=n)
-    page.goto(f"{server.url}/?token=rd")
+    page.goto(f"{server.url}/?token=rd-0123456789abcdef")
     page.wait_for_function("document.querySelectorAll('#fleet-table tbody tr').length === 3")
     page.wait_for_function(f"{_pixels('#rul-histogram', (47, 111, 173))} > 30")  # bars are drawn
     bins = json.loads(page.locator("#rul-histogram").get_attribute("data-bins"))
-    p50_h = [httpx.get(f"{server.url}/api/v1/valves/{v}", headers={"Authorization": "Bearer rd"}).json()
+    p50_h = [httpx.get(f"{server.url}/api/v1/valves/{v}", headers={"Authorization": "Bearer rd-0123456789abcdef"}).json()
              ["prognosis"]["rul_s"]["p50"] / 3600 for v in ("a1", "a2", "b1")]
     width, edges, counts = bins["width"], bins["edges"], bins["counts"]
     assert edges == [pytest.approx(i * width) for i in range(len(counts) + 1)]
@@ -188,8 +188,8 @@ def test_api_docs_render_without_internet(browser, server):
 
 
 def test_scorecard_and_lives_on_the_dashboard(page, server, telemetry, screenshot):
-    auth = {"Authorization": "Bearer adm"}
-    page.goto(f"{server.url}/?token=rd")
+    auth = {"Authorization": "Bearer adm-0123456789abcdef"}
+    page.goto(f"{server.url}/?token=rd-0123456789abcdef")
     page.wait_for_function("document.querySelectorAll('#fleet-table tbody tr').length === 3")
     assert page.locator("#scorecard [data-role=empty]").is_visible()
     results = [telemetry.post(server, "a1", n=300) for _ in range(4)]
@@ -209,7 +209,7 @@ def test_scorecard_and_lives_on_the_dashboard(page, server, telemetry, screensho
     assert page.locator("tr[data-valve-id=a1]").get_attribute("data-status") == "no_data"
     screenshot("fleet-scorecard")
 
-    page.goto(f"{server.url}/valves/a1?token=rd")
+    page.goto(f"{server.url}/valves/a1?token=rd-0123456789abcdef")
     page.wait_for_selector("#events tbody tr[data-kind=replaced]")
     assert page.locator("#summary [data-col=life] strong").inner_text() == "2"
     kinds = page.locator("#events tbody tr").evaluate_all("rows => rows.map(r => r.dataset.kind)")
@@ -220,3 +220,19 @@ def test_scorecard_and_lives_on_the_dashboard(page, server, telemetry, screensho
     new = httpx.post(f"{server.url}/api/v1/valves/a1/telemetry", json=body, headers=auth, timeout=60).json()
     assert new["prognosis"]["life"] == 2  # the first batch of the new life, shown live
     page.wait_for_function("document.querySelector('#summary [data-col=status]').textContent !== 'no data'")
+
+
+def test_pages_keep_their_content_security_policy(browser, server, telemetry, console):
+    """Under the service's CSP (no bypass) both pages load their scripts, styles and live
+    stream with no violation in the console."""
+    telemetry.post(server, "a1")
+    context = browser.new_context(viewport={"width": 1280, "height": 900})
+    try:
+        tab = context.new_page()
+        console.watch(tab)
+        for path in ("/?token=rd-0123456789abcdef", "/valves/a1?token=rd-0123456789abcdef"):
+            response = tab.goto(f"{server.url}{path}")
+            assert "frame-ancestors 'none'" in response.headers["content-security-policy"]
+            tab.wait_for_selector("#live-state[data-state=live]")
+    finally:
+        context.close()
