@@ -19,6 +19,10 @@ NOT_SETTINGS = frozenset({"VALVE_HEALTH_TEST_POSTGRES_URL"})
 BACKENDS = ("sqlite", "postgresql")
 
 
+# settings whose values are secrets: never echoed in an error
+SECRET_FIELDS = frozenset({"api_keys"})
+
+
 class ConfigurationError(Exception):
     """A setting or the environment stops a command from starting; the message is one line."""
 
@@ -34,6 +38,8 @@ def _validation_line(exc: ValidationError, overrides: Mapping[str, object]) -> s
         name = f"{ENV_PREFIX}{field.upper()}" if field else "settings"
         value = os.environ.get(name, error.get("input"))
     message = error["msg"].removeprefix("Value error, ")
+    if field in SECRET_FIELDS:  # the message names the entry; the keys themselves are never printed
+        return f"{name}: {message}"
     return f"{name} was {value!r}: {message}"
 
 

@@ -118,12 +118,13 @@ def test_events_of_an_unknown_valve_are_404(registered):
 
 
 def test_only_admin_records_events_and_read_lists_them(registered, make_client):
-    keyed = make_client(api_keys="a:admin,r:read,i:ingest")
+    a, r, i = "adm-0123456789abcdef", "rd-0123456789abcdef", "ing-0123456789abcdef"
+    keyed = make_client(api_keys=f"{a}:admin,{r}:read,{i}:ingest")
     body = {"kind": "inspected", "t": 1.0}
-    for key, status in (("r", 403), ("i", 403), ("nope", 401)):
+    for key, status in ((r, 403), (i, 403), ("nope-0123456789abcdef", 401)):
         response = keyed.post(f"{API}/valves/v1/events", json=body, headers={"Authorization": f"Bearer {key}"})
         assert response.status_code == status, key
-    assert keyed.post(f"{API}/valves/v1/events", json=body, headers={"Authorization": "Bearer a"}).status_code == 201
-    listed = keyed.get(f"{API}/valves/v1/events", headers={"Authorization": "Bearer r"})
+    assert keyed.post(f"{API}/valves/v1/events", json=body, headers={"Authorization": f"Bearer {a}"}).status_code == 201
+    listed = keyed.get(f"{API}/valves/v1/events", headers={"Authorization": f"Bearer {r}"})
     assert listed.status_code == 200 and len(listed.json()["items"]) == 1
-    assert keyed.get(f"{API}/valves/v1/events", headers={"Authorization": "Bearer i"}).status_code == 403
+    assert keyed.get(f"{API}/valves/v1/events", headers={"Authorization": f"Bearer {i}"}).status_code == 403
