@@ -12,7 +12,7 @@ EventKind = Literal["repaired", "replaced", "inspected", "failed"]
 
 
 class EventIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)  # t: false is not a time
 
     kind: EventKind = Field(description="replaced and repaired start the valve's next life; failed records "
                                         "its true end of life")

@@ -17,7 +17,8 @@ router = APIRouter(prefix="/maintenance", tags=["maintenance"])
 @router.get("/due", response_model=DuePage)
 def maintenance_due(
     _: ReadAccess, db: DbDep,
-    horizon_s: Annotated[float | None, Query(ge=0, le=1e15, description="usage seconds from now")] = None,
+    horizon_s: Annotated[float | None, Query(ge=0, le=1e15, description="usage seconds from now (give horizon_s, "
+                                                      "horizon_days or both, else 422)")] = None,
     horizon_days: Annotated[float | None, Query(ge=0, le=1e6, description="calendar days from the last telemetry, at "
                                                 "each valve's high observed usage rate")] = None,
     confidence: Annotated[float, Query(ge=0.05, le=0.95, description="probability that the RUL "

@@ -35,7 +35,7 @@ def put_valve(valve_id: ValveId, body: ValveIn, _: AdminAccess, db: DbDep, respo
     return view
 
 
-@router.get("/{valve_id}", response_model=ValveOut)
+@router.get("/{valve_id}", response_model=ValveOut, responses=NOT_REGISTERED)
 def get_valve(valve_id: ValveId, _: ReadAccess, db: DbDep) -> dict:
     return service.get_valve(db, valve_id=valve_id)
 
@@ -78,11 +78,14 @@ def get_history(
     return service.history(db, valve_id=valve_id, since=since, life=life, limit=limit)
 
 
-@router.post("/{valve_id}/events", response_model=EventOut, status_code=status.HTTP_201_CREATED)
+@router.post("/{valve_id}/events", response_model=EventOut, status_code=status.HTTP_201_CREATED,
+             responses={**NOT_REGISTERED,
+                        **error_responses(409, what={409: "t is before the valve's last event (events are "
+                                                          "recorded in time order)"})})
 def post_event(valve_id: ValveId, body: EventIn, _: AdminAccess, db: DbDep) -> dict:
     return maintenance_service.record_event(db, valve_id=valve_id, kind=body.kind, t=body.t, note=body.note)
 
 
-@router.get("/{valve_id}/events", response_model=EventPage)
+@router.get("/{valve_id}/events", response_model=EventPage, responses=NOT_REGISTERED)
 def get_events(valve_id: ValveId, _: ReadAccess, db: DbDep) -> dict:
     return maintenance_service.list_events(db, valve_id=valve_id)
