@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import special
 
+from prognostics.quantile_interpolation import Z05, Z95
+
 # Until blocks are available, one independent observation of "moving or not" per this many
 # seconds of usage is assumed (a few strokes).
 PRIOR_CORRELATION_S = 20.0
@@ -169,19 +171,17 @@ def update_growth(state: GrowthState, dt_usage_s: np.ndarray, growth: np.ndarray
     dt = np.asarray(dt_usage_s, dtype=np.float64)
     g = np.asarray(growth, dtype=np.float64)
     e = np.asarray(exposure, dtype=np.float64)
+    used = state.usage_s + float(dt.sum())
+    if not dt.size or used <= 0.0:  # no samples, or no usage time yet: nothing to add
+        return state
     cum_u = state.block_usage_s + np.cumsum(dt)
     cum_g = state.block_growth + np.cumsum(g)
     cum_e = state.block_exposure + np.cumsum(e)
     blocks, mean, m2, su, sg, se = _close_blocks(cum_u, cum_g, cum_e, GROWTH_BLOCK_S, state.blocks,
                                                  state.block_mean, state.block_m2)
-    if not dt.size:
-        return state
     # the share drifts as the valve wears (strokes slow down): a sample recorded at usage u
     # weighs (u / U)^RECENCY_POWER at usage U, so old growth fades on a memory that is a fixed
     # share of the record (scale-free), and any split into batches gives the same sums
-    used = state.usage_s + float(dt.sum())
-    if used <= 0.0:
-        return state
     u = state.usage_s + np.cumsum(dt)
     weight = (u / used) ** RECENCY_POWER
     keep = (state.usage_s / used) ** RECENCY_POWER
@@ -235,5 +235,5 @@ def growth_share(state: GrowthState, fraction: FractionEstimate, friction_log_st
         mu = (mu0 / var0 + math.log(ratio) / var_obs) / prec
         var = 1.0 / prec
     sigma = math.sqrt(var)
-    return ShareEstimate(mean=math.exp(mu + 0.5 * var), p05=math.exp(mu - 1.6448536269514722 * sigma),
-                         p95=math.exp(mu + 1.6448536269514722 * sigma), mu=mu, sigma=sigma)
+    return ShareEstimate(mean=math.exp(mu + 0.5 * var), p05=math.exp(mu + Z05 * sigma),
+                         p95=math.exp(mu + Z95 * sigma), mu=mu, sigma=sigma)
