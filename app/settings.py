@@ -92,9 +92,13 @@ class Settings(BaseSettings):
     # threads that parse, filter and store telemetry requests (the filter loops release the GIL;
     # SQLite serializes writers, PostgreSQL takes concurrent requests for different valves)
     ingest_threads: int = Field(4, ge=1, le=64)
-    # NAMUR NE 43: a 4-20 mA loop reading below 3.6 mA or above 21 mA is a signal fault
-    command_ma_min: float = 3.6
-    command_ma_max: float = 21.0
+    # command currents accepted (stored); outside, or non-finite, a batch is refused (422)
+    command_ma_min: float = 0.0
+    command_ma_max: float = 24.0
+    # NAMUR NE 43: a 4-20 mA loop reading below 3.6 mA or above 21 mA is a signal fault; such
+    # samples are stored but kept out of the filter, and raise a loop-fault condition
+    loop_fault_ma_low: float = 3.6
+    loop_fault_ma_high: float = 21.0
     # a quarter-turn valve reads 0..90 deg; the band allows for calibration offset and overtravel
     position_deg_min: float = -20.0
     position_deg_max: float = 110.0

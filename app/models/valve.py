@@ -20,6 +20,7 @@ class Valve(Base):
         Index("ix_valves_site_rul_p50_s_valve_id", "site", "rul_p50_s", "valve_id"),
         Index("ix_valves_rul_p50_s_valve_id", "rul_p50_s", "valve_id"),
         Index("ix_valves_rul_p10_s_valve_id", "rul_p10_s", "valve_id"),
+        Index("ix_valves_ne107_rank_valve_id", "ne107_rank", "valve_id"),
     )
 
     valve_id: Mapped[str] = mapped_column(String(64), primary_key=True)
@@ -53,6 +54,15 @@ class Valve(Base):
     usage_rate: Mapped[dict[str, Any] | None] = mapped_column(JsonType)
     usage_rate_high: Mapped[float | None] = mapped_column(Float)
     converged: Mapped[bool | None] = mapped_column(Boolean)
+
+    # NAMUR NE 107 (app/services/ne107.py): the status classified when the last batch arrived,
+    # its category's rank (0 failure .. 4 good), that batch's receive time (server clock) and
+    # when the telemetry turns stale without another, and the travel deviation under way
+    ne107: Mapped[dict[str, Any] | None] = mapped_column(JsonType)
+    ne107_rank: Mapped[int | None] = mapped_column(Integer)
+    received_at: Mapped[datetime | None] = mapped_column(UtcDateTime)
+    ne107_stale_at: Mapped[datetime | None] = mapped_column(UtcDateTime)
+    travel: Mapped[dict[str, Any] | None] = mapped_column(JsonType)
 
     created_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow, nullable=False)
     updated_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow, nullable=False)

@@ -18,6 +18,8 @@ class ValveModel(Base):
     version: Mapped[int] = mapped_column(Integer, nullable=False)
     params: Mapped[dict[str, Any]] = mapped_column(JsonType, nullable=False)
     tuning: Mapped[dict[str, Any]] = mapped_column(JsonType, nullable=False)
+    # NE 107 rule overrides (app.services.ne107.StatusRules fields); None: the defaults
+    status_rules: Mapped[dict[str, Any] | None] = mapped_column(JsonType)
     created_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow, nullable=False)
     updated_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow, nullable=False)
 

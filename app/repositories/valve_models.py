@@ -62,7 +62,7 @@ def physics_with_serving(session: Session, model_ids: Iterable[str]) -> tuple[di
 
     def build():
         m, s = ValveModel.__table__.c, Surrogate.__table__.c
-        return (select(m.model_id, m.version, m.params, m.tuning, s.id.label("surrogate_id"),
+        return (select(m.model_id, m.version, m.params, m.tuning, m.status_rules, s.id.label("surrogate_id"),
                        s.model_version.label("surrogate_version"))
                 .select_from(ValveModel.__table__.outerjoin(
                     Surrogate.__table__, (s.model_id == m.model_id) & (s.status == bindparam("ready"))))

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
+from datetime import datetime
 from typing import Any
 
 from prognostics.quantile_interpolation import interpolation_weight
-from sqlalchemy import ColumnElement, Row, bindparam, func, select, update
+from sqlalchemy import ColumnElement, Row, and_, bindparam, case, func, select, update
 from sqlalchemy.orm import Session
 
 from app.db.driver_statement import driver_statement
@@ -19,6 +20,7 @@ SORT_COLUMNS = {
     "rul_p10": Valve.rul_p10_s,
     "usage_time_s": Valve.usage_time_s,
     "site": Valve.site,
+    "ne107": Valve.ne107_rank,  # at the time of the query: ne107_rank_expression
 }
 
 
@@ -26,16 +28,18 @@ def get(session: Session, valve_id: str) -> Valve | None:
     return session.get(Valve, valve_id)
 
 
-def latest_prognosis(session: Session, valve_id: str) -> tuple[bool, dict[str, Any] | None]:
-    """(registered, latest prognosis or None): one column on the driver's cursor, for the
-    endpoint schedulers and dashboards poll (the entity would also parse the filter state)."""
+def latest_prognosis(session: Session, valve_id: str) -> Row | None:
+    """The valve's latest prognosis with its stored NE 107 status and receive times (``prognosis``,
+    ``ne107``, ``received_at``, ``ne107_stale_at``), None when it is not registered: on the
+    driver's cursor, for the endpoint schedulers and dashboards poll (the entity would also
+    parse the filter state)."""
 
     def build():
         v = Valve.__table__.c
-        return select(v.prognosis).where(v.valve_id == bindparam("valve_id"))
+        return select(v.prognosis, v.ne107, v.received_at, v.ne107_stale_at).where(v.valve_id == bindparam("valve_id"))
 
     rows = driver_statement(session, "valves.latest_prognosis", build).fetch_all(session, {"valve_id": valve_id})
-    return (True, rows[0].prognosis) if rows else (False, None)
+    return rows[0] if rows else None
 
 
 def ids_after(session: Session, after: str | None, *, limit: int) -> list[str]:
@@ -65,7 +69,7 @@ def lock_states(session: Session, valve_ids: Iterable[str]) -> dict[str, Any]:
     def build():
         v = Valve.__table__.c
         return (select(v.valve_id, v.model_id, v.site, v.last_t, v.estimate, v.prognosis, v.batches, v.life,
-                       v.usage_rate)
+                       v.usage_rate, v.travel, v.ne107)
                 .where(v.valve_id.in_([bindparam(f"id_{i}") for i in range(len(ids))]))
                 .order_by(v.valve_id).with_for_update())
 
@@ -105,7 +109,8 @@ LISTING_COLUMNS = tuple(c for c in Valve.__table__.c if c.name not in ("estimate
 
 
 STATE_COLUMNS = ("estimate", "last_t", "prognosis", "model_version", "rul_mean_s", "rul_p05_s",
-                 "rul_p10_s", "rul_p50_s", "rul_p95_s", "status", "converged")
+                 "rul_p10_s", "rul_p50_s", "rul_p95_s", "status", "converged", "ne107", "ne107_rank",
+                 "received_at", "ne107_stale_at", "travel")
 
 
 def clear_state(valve: Valve) -> None:
@@ -116,16 +121,30 @@ def clear_state(valve: Valve) -> None:
     valve.updated_at = utcnow()
 
 
+def ne107_rank_expression(now: datetime, stale_rank: int) -> Any:
+    """A valve's NE 107 rank at ``now`` in SQL: the stored one, raised to ``stale_rank``
+    (check_function) once its telemetry is stale; no status stored (no data) is ``stale_rank``."""
+    stored = func.coalesce(Valve.ne107_rank, stale_rank)
+    return case((and_(Valve.ne107_stale_at.is_not(None), Valve.ne107_stale_at <= now,
+                      stored > stale_rank), stale_rank), else_=stored)
+
+
 def list_page(session: Session, *, site: str | None, sort: str, limit: int, offset: int,
-              with_prognosis: bool = False) -> tuple[list[Row], int]:
+              with_prognosis: bool = False, ne107_ranks: Sequence[int] | None = None,
+              now: datetime | None = None, stale_rank: int = 1) -> tuple[list[Row], int]:
     """A page of listing rows (``LISTING_COLUMNS``, plus the full ``prognosis`` if asked) in
-    ``sort`` order, and the total count."""
+    ``sort`` order, and the total count; ``ne107_ranks`` keeps valves whose NE 107 rank at
+    ``now`` (``ne107_rank_expression``) is one of them, and ``ne107`` sorts by it, most severe
+    first."""
     columns = (*LISTING_COLUMNS, Valve.__table__.c.prognosis) if with_prognosis else LISTING_COLUMNS
     descending = sort.startswith("-")
-    column = SORT_COLUMNS[sort.lstrip("-")]
+    now = now or utcnow()
+    column = ne107_rank_expression(now, stale_rank) if sort.lstrip("-") == "ne107" else SORT_COLUMNS[sort.lstrip("-")]
     where: list[ColumnElement[bool]] = []
     if site is not None:
         where.append(Valve.site == site)
+    if ne107_ranks is not None:
+        where.append(ne107_rank_expression(now, stale_rank).in_(sorted(set(ne107_ranks))))
     # ties broken by id in the same direction, so that one index serves both directions
     if descending:
         order = (column.desc().nulls_last(), Valve.valve_id.desc())

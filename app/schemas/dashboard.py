@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pydantic import BaseModel
 
+from app.schemas.ne107 import Ne107
 from app.schemas.prognosis import Prognosis
 
 
@@ -15,6 +16,7 @@ class FleetItem(BaseModel):
     life: int
     last_t: float | None
     prognosis: Prognosis | None
+    ne107: Ne107
 
 
 class FleetPrognoses(BaseModel):

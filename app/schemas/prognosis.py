@@ -11,6 +11,8 @@ from prognostics import Prognosis as LibraryPrognosis
 from prognostics.rul import N_DRAWS, Summary
 from pydantic import BaseModel, ConfigDict, Field
 
+from app.schemas.ne107 import Ne107
+
 
 def _finite(v: float | None) -> float | None:
     return None if v is None or not math.isfinite(v) else float(v)
@@ -157,6 +159,7 @@ class Prognosis(BaseModel):
                                                        "Unix time) at the observed usage rate")
     wear_trend_slope: float | None = Field(
         None, description="learned change of the wear rate with friction, dw_b/db (0: constant wear rate, eq. 26)")
+    ne107: Ne107 | None = Field(None, description="NAMUR NE 107 status (as of the batch; GET adds stale telemetry)")
 
 
 class UsageRateOut(BaseModel):

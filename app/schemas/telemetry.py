@@ -30,7 +30,7 @@ class TelemetryIn(BaseModel):
         "accepted sample (else 409) and at most VALVE_HEALTH_FUTURE_TOLERANCE_S (3600 s) ahead of "
         "the server's clock (else 422); more samples than VALVE_HEALTH_MAX_BATCH_SAMPLES: 413"))
     command_ma: list[CommandMa] = Field(min_length=1, max_length=MAX_SAMPLES,
-                                        description="positioner command, mA (NAMUR NE 43 band)")
+                                        description="positioner command, mA: 0-24 accepted; below 3.6 or above 21 (NAMUR NE 43 loop fault) stored but kept out of the filter")
     position_deg: list[PositionDeg] = Field(min_length=1, max_length=MAX_SAMPLES,
                                             description="measured position, deg")
     batch_id: str | None = Field(None, min_length=1, max_length=MAX_BATCH_ID_LENGTH, pattern=TEXT_PATTERN,

@@ -7,6 +7,7 @@ from datetime import datetime
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.schemas.identifiers import ID_PATTERN, TEXT_PATTERN
+from app.schemas.ne107 import Ne107
 
 
 class ValveIn(BaseModel):
@@ -43,6 +44,8 @@ class ValveOut(BaseModel):
     usage_time_s: float = Field(description="usage time of this life, s")
     last_t: float | None
     prognosis: PrognosisSummary | None = Field(description="null until the first batch of this life")
+    ne107: Ne107 = Field(description="NAMUR NE 107 status now (stale telemetry judged by the server's clock)")
+    received_at: datetime | None = Field(None, description="when the last batch was received (server clock)")
     created_at: datetime
     updated_at: datetime
 

@@ -8,6 +8,8 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, Field, create_model, model_validator
 from pydantic_core import PydanticCustomError
 
+from app.schemas.ne107 import StatusRulesIn, StatusRulesOut
+
 SURROGATE_STATUS_DOC = "pending, fitting, ready or failed"
 
 
@@ -91,6 +93,8 @@ class ValveModelIn(_ValveModelFields):  # type: ignore[misc, valid-type]
     ``tuning.target_spread_final`` at most ``tuning.target_spread_initial`` (else 422)."""
 
     tuning: TuningIn | None = Field(None, description="filter tuning overrides (e.g. gap_s)")  # type: ignore[valid-type]
+    ne107: StatusRulesIn | None = Field(None, description=(
+        "NAMUR NE 107 rule overrides (e.g. planning_horizon_s); changing only these keeps the version"))
 
     @model_validator(mode="after")
     def _speeds_inside_the_envelope(self) -> "ValveModelIn":
@@ -110,10 +114,13 @@ class ValveModelIn(_ValveModelFields):  # type: ignore[misc, valid-type]
         return self
 
     def physics(self) -> dict[str, float]:
-        return self.model_dump(exclude={"tuning"}, exclude_none=True)
+        return self.model_dump(exclude={"tuning", "ne107"}, exclude_none=True)
 
     def tuning_overrides(self) -> dict[str, Any] | None:
         return None if self.tuning is None else self.tuning.model_dump(exclude_unset=True)
+
+    def status_rule_overrides(self) -> dict[str, float] | None:
+        return None if self.ne107 is None else (self.ne107.overrides() or None)
 
 
 class SurrogateOut(BaseModel):
@@ -142,6 +149,7 @@ class ValveModelOut(BaseModel):
     position_noise: float
     moving_threshold: float
     tuning: dict[str, Any]
+    ne107: StatusRulesOut = Field(description="the NAMUR NE 107 rules in force (defaults and overrides)")
     surrogate: SurrogateOut | None = Field(description="the surrogate of the current version")
     serving_surrogate_version: int | None = Field(
         description="version whose ready surrogate prognoses use now (the previous one keeps "

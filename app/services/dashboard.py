@@ -14,16 +14,23 @@ from app.errors import NotFound
 from app.repositories import samples as samples_repo
 from app.repositories import valve_models as models_repo
 from app.repositories import valves as valves_repo
+from app.models.types import utcnow
 from app.services.retention import MINUTE_COLUMNS, minute_summaries
+from app.services.valves import ne107_now
 
 
 def fleet_prognoses(db: Database, *, site: str | None, limit: int, offset: int) -> dict[str, Any]:
     """Valves with their full latest prognosis (null before the first batch), lowest RUL p50 first."""
+    now = utcnow()
     with db.read() as session:
         rows, total = valves_repo.list_page(session, site=site, sort="rul", limit=limit, offset=offset,
-                                            with_prognosis=True)
-        items = [{"valve_id": v.valve_id, "model_id": v.model_id, "label": v.label, "site": v.site,
-                  "life": v.life, "last_t": v.last_t, "prognosis": v.prognosis} for v in rows]
+                                            with_prognosis=True, now=now)
+        items = []
+        for v in rows:
+            ne107 = ne107_now(v, now)
+            items.append({"valve_id": v.valve_id, "model_id": v.model_id, "label": v.label, "site": v.site,
+                          "life": v.life, "last_t": v.last_t, "ne107": ne107,
+                          "prognosis": None if v.prognosis is None else {**v.prognosis, "ne107": ne107}})
     return {"items": items, "total": total, "limit": limit, "offset": offset}
 
 

@@ -11,9 +11,10 @@ from __future__ import annotations
 
 from concurrent.futures import Executor
 from dataclasses import dataclass, field
-from datetime import datetime
+from datetime import datetime, timedelta
 from typing import Any
 
+import numpy as np
 from prognostics import (
     FilterTuning, PrognosticsError, SurrogateFit, ValveEstimate, ValveParams, ingest, ingest_and_predict_many,
     initial_estimate,
@@ -30,6 +31,7 @@ from app.repositories import valves as valves_repo
 from app.repositories.samples import pack
 from app.schemas.prognosis import prognosis_document
 from app.services import model_objects
+from app.services.ne107 import Ne107Status, Observation, StatusRules, TravelState, check_travel, classify
 from app.services.prognosis_summary import summary_columns
 from app.services.telemetry_body import ParsedBatch
 from app.services.usage_rate import UsageRate, calendar_projection
@@ -51,8 +53,13 @@ class _Valve:
     tuning: FilterTuning | None = None
     fit: SurrogateFit | None = None
     surrogate_version: int | None = None
-    computed: list[tuple[ValveEstimate, dict[str, Any]]] = field(default_factory=list)
+    # per new batch: the estimate and prognosis after it (None while no sample has reached the
+    # filter: every one a loop fault) and its NE 107 status
+    computed: list[tuple[ValveEstimate | None, dict[str, Any] | None, Ne107Status]] = field(default_factory=list)
     rate: UsageRate | None = None  # this life's usage-rate statistics, advanced batch by batch
+    rules: StatusRules = field(default_factory=StatusRules)
+    ne107: Ne107Status | None = None  # after the valve's last new batch (_rows)
+    travel: TravelState = field(default_factory=TravelState)  # advanced batch by batch
 
 
 # (batch, duplicate) in request order
@@ -67,7 +74,7 @@ def _lock_valves(session: Session, batches: list[ParsedBatch], valve_loc: Loc | 
                            loc=valve_loc or (*b.loc, "valve_id"))
     return {vid: _Valve(row=row, last_t=row.last_t, prognosis=row.prognosis,
                         estimate=ValveEstimate.from_dict(row.estimate) if row.estimate else None,
-                        rate=UsageRate.from_dict(row.usage_rate))
+                        rate=UsageRate.from_dict(row.usage_rate), travel=TravelState.from_dict(row.travel))
             for vid, row in rows.items()}
 
 
@@ -110,6 +117,7 @@ def _attach_models(session: Session, valves: dict[str, _Valve]) -> None:
         v.params, v.tuning = model_objects.physics(model.model_id, model.version, model.params, model.tuning)
         v.fit = fit_by_model.get(model.model_id)
         v.surrogate_version = serving[model.model_id][1] if v.fit is not None else None
+        v.rules = StatusRules.from_overrides(model.status_rules)
 
 
 def _reject(batch: ParsedBatch, item: tuple) -> None:
@@ -120,33 +128,53 @@ def _reject(batch: ParsedBatch, item: tuple) -> None:
         raise InvalidInput(f"telemetry rejected by the filter: {exc}", loc=batch.loc) from exc
 
 
+def _filter_samples(batch: ParsedBatch) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t, command, position) of the samples the filter sees: loop-fault samples left out."""
+    mask = batch.in_loop_band
+    if mask is None:
+        return batch.t_s, batch.command_ma, batch.position_deg
+    return batch.t_s[mask], batch.command_ma[mask], batch.position_deg[mask]
+
+
 def _filter_and_predict(valves: dict[str, _Valve], executor: Executor | None) -> None:
     """Round k takes the k-th new batch of every valve, so the filter loops and RUL draws of
-    different valves run side by side on the executor's threads."""
+    different valves run side by side on the executor's threads. A batch whose every sample is
+    a loop fault leaves the estimate as it was; each batch is then classified (NE 107)."""
     chains = [v for v in valves.values() if v.new]
     current = {id(v): v.estimate or initial_estimate(v.params, v.tuning) for v in chains}
     for k in range(max((len(v.new) for v in chains), default=0)):
         round_valves = [v for v in chains if len(v.new) > k]
-        items = [(v.params, v.tuning, v.fit, current[id(v)], v.new[k].t_s, v.new[k].command_ma,
-                  v.new[k].position_deg) for v in round_valves]
+        arrays = {id(v): _filter_samples(v.new[k]) for v in round_valves}
+        feeding = [v for v in round_valves if arrays[id(v)][0].size]
+        items = [(v.params, v.tuning, v.fit, current[id(v)], *arrays[id(v)]) for v in feeding]
         try:
             done = ingest_and_predict_many(items, executor=executor)
         except PrognosticsError:
-            for v, (params, tuning, _, *rest) in zip(round_valves, items):
+            for v, (params, tuning, _, *rest) in zip(feeding, items):
                 _reject(v.new[k], (params, tuning, *rest))
             raise
-        for v, (result, prognosis) in zip(round_valves, done):
-            usage_before_s = float(current[id(v)].usage_time_s)
-            current[id(v)] = result.estimate
+        predicted = {id(v): d for v, d in zip(feeding, done)}
+        for v in round_valves:
             batch = v.new[k]
-            document = prognosis_document(prognosis, rul_cap_s=v.tuning.rul_cap_s)
-            usage_s, last_t = float(result.estimate.usage_time_s), float(batch.t_s[-1])
-            v.rate = (v.rate or UsageRate.start(float(batch.t_s[0]), usage_before_s)).advance(last_t, usage_s)
-            v.computed.append((result.estimate, {
-                "valve_id": v.row.valve_id, "model_version": v.model_version,
-                "surrogate_version": v.surrogate_version, "life": v.row.life, **document,
-                **calendar_projection(v.rate, last_t=last_t, usage_s=usage_s, rul_s=document["rul_s"]),
-            }))
+            estimate, document = (v.computed[-1][:2] if v.computed else (v.estimate, v.prognosis))
+            if id(v) in predicted:
+                result, prognosis = predicted[id(v)]
+                usage_before_s = float(current[id(v)].usage_time_s)
+                estimate = current[id(v)] = result.estimate
+                document = prognosis_document(prognosis, rul_cap_s=v.tuning.rul_cap_s)
+                usage_s, last_t = float(result.estimate.usage_time_s), float(batch.t_s[-1])
+                v.rate = (v.rate or UsageRate.start(float(batch.t_s[0]), usage_before_s)).advance(last_t, usage_s)
+                document = {
+                    "valve_id": v.row.valve_id, "model_version": v.model_version,
+                    "surrogate_version": v.surrogate_version, "life": v.row.life, **document,
+                    **calendar_projection(v.rate, last_t=last_t, usage_s=usage_s, rul_s=document["rul_s"]),
+                }
+            check = check_travel(v.travel, *arrays[id(v)], v.params.deadband, v.rules)
+            v.travel = check.state
+            status = classify(Observation(document, check, batch.loop_faults), v.rules)
+            if document is not None:
+                document = {**document, "ne107": status.as_dict()}
+            v.computed.append((estimate, document, status))
 
 
 def _rows(plan: Plan, valves: dict[str, _Valve], now: datetime) -> tuple[list, list, list]:
@@ -161,7 +189,7 @@ def _rows(plan: Plan, valves: dict[str, _Valve], now: datetime) -> tuple[list, l
             results.append({"valve_id": b.valve_id, "batch_id": b.batch_id, "accepted": 0,
                             "duplicate": True, "prognosis": v.prognosis})
             continue
-        estimate, prognosis = v.computed[position[b.valve_id]]
+        estimate, prognosis, v.ne107 = v.computed[position[b.valve_id]]
         position[b.valve_id] += 1
         v.estimate, v.last_t, v.prognosis = estimate, float(b.t_s[-1]), prognosis
         batch_rows.append({
@@ -169,27 +197,38 @@ def _rows(plan: Plan, valves: dict[str, _Valve], now: datetime) -> tuple[list, l
             "t1": float(b.t_s[-1]), "n": b.n, "t_s": pack(b.t_s), "command_ma": pack(b.command_ma),
             "position_deg": pack(b.position_deg), "model_version": v.model_version, "received_at": now,
         })
-        snapshot_rows.append({
-            "valve_id": b.valve_id, "last_t": float(b.t_s[-1]),
-            "usage_time_s": float(estimate.usage_time_s),
-            "samples": int(estimate.samples), "model_version": v.model_version, "life": v.row.life,
-            "rul_p50_s": (prognosis.get("rul_s") or {}).get("p50"), "prognosis": prognosis,
-            "created_at": now,
-        })
+        if estimate is not None and prognosis is not None:
+            snapshot_rows.append({
+                "valve_id": b.valve_id, "last_t": float(b.t_s[-1]),
+                "usage_time_s": float(estimate.usage_time_s),
+                "samples": int(estimate.samples), "model_version": v.model_version, "life": v.row.life,
+                "rul_p50_s": (prognosis.get("rul_s") or {}).get("p50"), "prognosis": prognosis,
+                "created_at": now,
+            })
         results.append({"valve_id": b.valve_id, "batch_id": b.batch_id, "accepted": b.n,
                         "duplicate": False, "prognosis": prognosis})
     return results, batch_rows, snapshot_rows
 
 
-def _valve_state_rows(valves: dict[str, _Valve], now: datetime) -> list[dict[str, Any]]:
-    return [
-        {"valve_id": vid, "estimate": v.estimate.to_dict(), "samples": int(v.estimate.samples),
-         "usage_time_s": float(v.estimate.usage_time_s), "last_t": v.last_t, "prognosis": v.prognosis,
-         "model_version": v.prognosis["model_version"], "batches": v.row.batches + len(v.new),
-         "usage_rate": v.rate.to_dict(), "usage_rate_high": v.prognosis["usage_rate"]["high"],
-         "updated_at": now, **summary_columns(v.prognosis)}
-        for vid, v in valves.items() if v.new
-    ]
+def _valve_state_rows(valves: dict[str, _Valve], now: datetime) -> list[list[dict[str, Any]]]:
+    """The valves' new state, in groups of rows with the same columns (one UPDATE each): those
+    with an estimate, and those whose every sample so far was a loop fault."""
+    with_estimate, without = [], []
+    for vid, v in valves.items():
+        if not v.new:
+            continue
+        row = {"valve_id": vid, "last_t": v.last_t, "batches": v.row.batches + len(v.new), "updated_at": now,
+               "ne107": v.ne107.as_dict(), "ne107_rank": v.ne107.rank, "received_at": now,
+               "ne107_stale_at": now + timedelta(seconds=v.rules.stale_after_s), "travel": v.travel.as_dict()}
+        if v.estimate is None or v.prognosis is None:
+            without.append(row)
+            continue
+        with_estimate.append({
+            **row, "estimate": v.estimate.to_dict(), "samples": int(v.estimate.samples),
+            "usage_time_s": float(v.estimate.usage_time_s), "prognosis": v.prognosis,
+            "model_version": v.prognosis["model_version"], "usage_rate": v.rate.to_dict(),
+            "usage_rate_high": v.prognosis["usage_rate"]["high"], **summary_columns(v.prognosis)})
+    return [rows for rows in (with_estimate, without) if rows]
 
 
 def ingest_batches(db: Database, batches: list[ParsedBatch], *, valve_loc: Loc | None = None,
@@ -210,6 +249,7 @@ def ingest_batches(db: Database, batches: list[ParsedBatch], *, valve_loc: Loc |
         results, batch_rows, snapshot_rows = _rows(plan, valves, now)
         telemetry_repo.insert_batches(session, batch_rows)
         telemetry_repo.insert_snapshots(session, snapshot_rows)
-        valves_repo.save_states(session, _valve_state_rows(valves, now))
+        for rows in _valve_state_rows(valves, now):
+            valves_repo.save_states(session, rows)
         publish_prognoses(session, results, {vid: v.row for vid, v in valves.items()})  # delivered on commit
         return results

@@ -21,7 +21,8 @@ from app.repositories import valves as valves_repo
 _NO_PROGNOSIS = {"estimate": None, "samples": 0, "usage_time_s": 0.0, "prognosis": None, "model_version": None,
                  "rul_mean_s": None, "rul_p05_s": None, "rul_p10_s": None, "rul_p50_s": None,
                  "rul_p95_s": None, "status": None, "converged": None, "usage_rate": None,
-                 "usage_rate_high": None}
+                 "usage_rate_high": None, "ne107": None, "ne107_rank": None, "ne107_stale_at": None,
+                 "travel": None}
 
 
 def _event_view(event, starts_life: int | None) -> dict[str, Any]:

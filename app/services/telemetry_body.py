@@ -33,6 +33,8 @@ class TelemetryLimits:
     future_tolerance_s: float
     command_ma_min: float
     command_ma_max: float
+    loop_fault_ma_low: float
+    loop_fault_ma_high: float
     position_deg_min: float
     position_deg_max: float
 
@@ -47,6 +49,8 @@ class TelemetryLimits:
             future_tolerance_s=settings.future_tolerance_s,
             command_ma_min=settings.command_ma_min,
             command_ma_max=settings.command_ma_max,
+            loop_fault_ma_low=settings.loop_fault_ma_low,
+            loop_fault_ma_high=settings.loop_fault_ma_high,
             position_deg_min=settings.position_deg_min,
             position_deg_max=settings.position_deg_max,
         )
@@ -62,10 +66,23 @@ class ParsedBatch:
     command_ma: np.ndarray
     position_deg: np.ndarray
     loc: tuple[str | int, ...] = ("body",)  # where the batch sits in the request
+    # samples whose command is inside the NAMUR NE 43 band (what the filter sees); None: all are
+    in_loop_band: np.ndarray | None = None
 
     @property
     def n(self) -> int:
         return int(self.t_s.shape[0])
+
+    @property
+    def loop_faults(self) -> int:
+        """Samples with a loop-fault command (below 3.6 mA or above 21 mA by default)."""
+        return 0 if self.in_loop_band is None else int(self.n - np.count_nonzero(self.in_loop_band))
+
+
+def _loop_band(command_ma: np.ndarray, limits: TelemetryLimits) -> np.ndarray | None:
+    """The NE 43 mask of a batch's commands, None when every sample is inside the band."""
+    inside = (command_ma >= limits.loop_fault_ma_low) & (command_ma <= limits.loop_fault_ma_high)
+    return None if inside.all() else inside
 
 
 def _loads(body: bytes) -> Any:
@@ -175,12 +192,12 @@ def _batch(obj: Any, loc: Loc, limits: TelemetryLimits, *, valve_id: str | None)
             f"of the server's clock ({limits.max_t_s - limits.future_tolerance_s:.3f} s, Unix time)",
             loc=(*loc, "t", index), type_="future_time")
     _check_band(arrays["command_ma"], limits.command_ma_min, limits.command_ma_max,
-                (*loc, "command_ma"), "mA", "NAMUR NE 43: a 4-20 mA loop signal fault")
+                (*loc, "command_ma"), "mA", "not a reading of a 4-20 mA loop, even a faulty one")
     _check_band(arrays["position_deg"], limits.position_deg_min, limits.position_deg_max,
                 (*loc, "position_deg"), "deg", "not a plausible quarter-turn position reading")
     return ParsedBatch(valve_id=valve_id, batch_id=batch_id, t_s=t,
                           command_ma=arrays["command_ma"], position_deg=arrays["position_deg"],
-                          loc=tuple(loc))
+                          loc=tuple(loc), in_loop_band=_loop_band(arrays["command_ma"], limits))
 
 
 def _valid_batch_id(batch_id: Any) -> bool:
@@ -310,5 +327,5 @@ def _fast_batches(body: bytes, limits: TelemetryLimits, *,
         return None
     locs = [("body",)] if valve_id is not None else [("body", "batches", i) for i in range(len(rows))]
     return [ParsedBatch(valve_id=vid, batch_id=batch_id, t_s=cols[0], command_ma=cols[1],
-                           position_deg=cols[2], loc=loc)
+                           position_deg=cols[2], loc=loc, in_loop_band=_loop_band(cols[1], limits))
             for (vid, batch_id, cols), loc in zip(rows, locs)]

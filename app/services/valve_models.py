@@ -15,6 +15,7 @@ from app.models import ValveModel
 from app.models.types import utcnow
 from app.repositories import jobs as jobs_repo
 from app.repositories import valve_models as models_repo
+from app.services.ne107 import StatusRules
 
 _PARAM_FIELDS = tuple(f.name for f in dataclasses.fields(ValveParams))
 _TUNING_FIELDS = tuple(f.name for f in dataclasses.fields(FilterTuning))
@@ -66,23 +67,31 @@ def _view(session: Session, model: ValveModel) -> dict[str, Any]:
                      "max_rel_error": current.max_rel_error, "rms_rel_error": current.rms_rel_error,
                      "message": current.message, "updated_at": current.updated_at}
     return {"model_id": model.model_id, "version": model.version, **model.params,
-            "tuning": model.tuning, "surrogate": surrogate,
+            "tuning": model.tuning, "ne107": StatusRules.from_overrides(model.status_rules).as_dict(),
+            "surrogate": surrogate,
             "serving_surrogate_version": serving.model_version if serving else None,
             "created_at": model.created_at, "updated_at": model.updated_at}
 
 
 def put_model(db: Database, *, model_id: str, physics: dict[str, Any],
-              tuning: dict[str, Any] | None) -> tuple[dict[str, Any], bool]:
-    """Create or change a model -> (view, created). Unchanged content changes nothing."""
+              tuning: dict[str, Any] | None,
+              status_rules: dict[str, float] | None = None) -> tuple[dict[str, Any], bool]:
+    """Create or change a model -> (view, created). Unchanged content changes nothing; a change
+    of the NE 107 ``status_rules`` alone keeps the version (they do not touch the filter)."""
     params, tuning_dict = validate_physics(physics, tuning)
     try:
         with db.write() as session:
             model = models_repo.get(session, model_id, for_update=True)
             if model is None:
                 model = models_repo.add(session, model_id=model_id, params=params, tuning=tuning_dict)
+                model.status_rules = status_rules
                 models_repo.add_surrogate(session, model_id=model_id, model_version=1)
                 jobs_repo.enqueue(session, model_id=model_id, model_version=1)
                 return _view(session, model), True
+            if model.status_rules != status_rules:
+                model.status_rules = status_rules
+                model.updated_at = utcnow()
+                session.flush()
             if model.params == params and model.tuning == tuning_dict:
                 return _view(session, model), False
             previous = models_repo.get_surrogate(session, model_id, model.version)

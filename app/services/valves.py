@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from datetime import datetime
 from typing import Any
 
 from sqlalchemy.exc import IntegrityError
@@ -13,18 +15,26 @@ from app.repositories import maintenance as maintenance_repo
 from app.repositories import telemetry as telemetry_repo
 from app.repositories import valve_models as models_repo
 from app.repositories import valves as valves_repo
+from app.services.ne107 import CHECK_FUNCTION_RANK, RANK, with_staleness
 from app.services.prognosis_summary import summary_from_row
 from app.services.usage_rate import DAY_S, calendar_date
 
 SORTS = tuple(sorted({*valves_repo.SORT_COLUMNS, *(f"-{k}" for k in valves_repo.SORT_COLUMNS)}))
 
 
-def _view(valve: Any) -> dict[str, Any]:
+def ne107_now(valve: Any, now: datetime | None = None) -> dict[str, Any]:
+    """A valve's NE 107 status at ``now`` (default: the server's clock), stale telemetry included."""
+    return with_staleness(valve.ne107, received_at=valve.received_at, stale_at=valve.ne107_stale_at,
+                          now=now or utcnow())
+
+
+def _view(valve: Any, now: datetime | None = None) -> dict[str, Any]:
     """A valve (entity or listing row) as the API shows it."""
     return {"valve_id": valve.valve_id, "model_id": valve.model_id, "label": valve.label,
             "site": valve.site, "life": valve.life, "samples": valve.samples, "batches": valve.batches,
             "usage_time_s": valve.usage_time_s, "last_t": valve.last_t,
-            "prognosis": summary_from_row(valve), "created_at": valve.created_at,
+            "prognosis": summary_from_row(valve), "ne107": ne107_now(valve, now),
+            "received_at": valve.received_at, "created_at": valve.created_at,
             "updated_at": valve.updated_at}
 
 
@@ -71,21 +81,26 @@ def reset_valve(db: Database, *, valve_id: str) -> dict[str, Any]:
         return {"valve": _view(valve), "deleted_batches": batches, "deleted_snapshots": snapshots}
 
 
-def list_valves(db: Database, *, site: str | None, sort: str, limit: int, offset: int) -> dict[str, Any]:
+def list_valves(db: Database, *, site: str | None, sort: str, limit: int, offset: int,
+                ne107: Sequence[str] | None = None) -> dict[str, Any]:
+    """A page of the fleet; ``ne107`` keeps the valves whose category (as of now) is one of them."""
+    now = utcnow()
     with db.read() as session:
-        rows, total = valves_repo.list_page(session, site=site, sort=sort, limit=limit, offset=offset)
-        return {"items": [_view(v) for v in rows], "total": total, "limit": limit, "offset": offset}
+        rows, total = valves_repo.list_page(session, site=site, sort=sort, limit=limit, offset=offset,
+                                            ne107_ranks=None if ne107 is None else [RANK[c] for c in ne107],
+                                            now=now, stale_rank=CHECK_FUNCTION_RANK)
+        return {"items": [_view(v, now) for v in rows], "total": total, "limit": limit, "offset": offset}
 
 
 def get_prognosis(db: Database, *, valve_id: str) -> dict[str, Any]:
     with db.read() as session:
-        registered, prognosis = valves_repo.latest_prognosis(session, valve_id)
-    if not registered:
+        row = valves_repo.latest_prognosis(session, valve_id)
+    if row is None:
         raise NotFound(f"valve {valve_id!r} is not registered", loc=("path", "valve_id"))
-    if prognosis is None:
+    if row.prognosis is None:
         raise NotFound(f"valve {valve_id!r} has no prognosis yet: no telemetry accepted",
                        loc=("path", "valve_id"), type_="no_prognosis")
-    return prognosis
+    return {**row.prognosis, "ne107": ne107_now(row)}
 
 
 def history(db: Database, *, valve_id: str, since: float | None, limit: int,

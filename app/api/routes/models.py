@@ -25,7 +25,8 @@ ModelId = Annotated[str, Path(pattern=ID_PATTERN)]
                                                          "names the field"})})
 def put_model(model_id: ModelId, body: ValveModelIn, _: AdminAccess, db: DbDep,
               response: Response) -> dict:
-    view, created = service.put_model(db, model_id=model_id, physics=body.physics(), tuning=body.tuning_overrides())
+    view, created = service.put_model(db, model_id=model_id, physics=body.physics(), tuning=body.tuning_overrides(),
+                                      status_rules=body.status_rule_overrides())
     response.status_code = status.HTTP_201_CREATED if created else status.HTTP_200_OK
     return view
 

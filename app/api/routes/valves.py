@@ -11,6 +11,7 @@ from app.api.openapi import error_responses
 from app.api.strict_json_route import StrictJSONRoute
 from app.schemas.identifiers import ID_PATTERN, MAX_OFFSET, TEXT_PATTERN
 from app.schemas.maintenance import EventIn, EventOut, EventPage
+from app.schemas.ne107 import Ne107Category
 from app.schemas.prognosis import History, Prognosis
 from app.schemas.valve import ValveIn, ValveOut, ValvePage, ValveReset
 from app.services import maintenance as maintenance_service
@@ -44,14 +45,16 @@ def get_valve(valve_id: ValveId, _: ReadAccess, db: DbDep) -> dict:
 def list_valves(
     _: ReadAccess, db: DbDep,
     site: Site = None,
-    sort: Annotated[SortKey, Query(description="valve_id, rul (RUL p50), rul_p10, usage_time_s or "
-                                               "site; a - prefix sorts descending (ties by valve_id "
-                                               "in the same direction); valves without a prognosis "
-                                               "last")] = "valve_id",
+    sort: Annotated[SortKey, Query(description="valve_id, rul (RUL p50), rul_p10, usage_time_s, "
+                                               "site or ne107 (most severe first); a - prefix sorts "
+                                               "descending (ties by valve_id in the same direction); "
+                                               "valves without a prognosis last")] = "valve_id",
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
     offset: Offset = 0,
+    ne107: Annotated[list[Ne107Category] | None, Query(
+        description="only valves whose NE 107 category is now one of these (repeat the parameter)")] = None,
 ) -> dict:
-    return service.list_valves(db, site=site, sort=sort, limit=limit, offset=offset)
+    return service.list_valves(db, site=site, sort=sort, limit=limit, offset=offset, ne107=ne107)
 
 
 @router.post("/{valve_id}/reset", response_model=ValveReset, responses=NOT_REGISTERED)

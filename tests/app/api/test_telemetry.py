@@ -128,8 +128,8 @@ BAD_INPUTS = [
     ("t not increasing", lambda b: {**b, "t": b["t"][:10] + [b["t"][9]] + b["t"][11:]}, 422, ["body", "t", 10],
      "strictly increasing"),
     ("t decreasing", _set("t", 20, 0.0), 422, ["body", "t", 20], "strictly increasing"),
-    ("command below NAMUR band", _set("command_ma", 7, 3.5), 422, ["body", "command_ma", 7], "3.6..21"),
-    ("command above NAMUR band", _set("command_ma", 8, 21.5), 422, ["body", "command_ma", 8], "NAMUR"),
+    ("command below 0 mA", _set("command_ma", 7, -0.5), 422, ["body", "command_ma", 7], "-0.5 mA is outside 0..24 mA"),
+    ("command above 24 mA", _set("command_ma", 8, 24.5), 422, ["body", "command_ma", 8], "24.5 mA is outside 0..24 mA"),
     ("position too low", _set("position_deg", 3, -25.0), 422, ["body", "position_deg", 3], "-20..110"),
     ("position too high", _set("position_deg", 4, 115.0), 422, ["body", "position_deg", 4], "-20..110"),
     ("string sample", _set("position_deg", 5, "45"), 422, ["body", "position_deg", 5], "must be a number"),
@@ -167,9 +167,9 @@ def test_bad_batch_is_rejected_and_changes_nothing(registered, samples, name, mu
 
 def test_error_messages_carry_the_bad_value(registered, samples):
     body = samples.slice(0, 50).body()
-    body["command_ma"][7] = 2.5
+    body["command_ma"][7] = 25.5
     msg = registered.post(f"{API}/valves/v1/telemetry", json=body).json()["detail"][0]["msg"]
-    assert "command_ma[7] = 2.5 mA" in msg
+    assert msg == "command_ma[7] = 25.5 mA is outside 0..24 mA (not a reading of a 4-20 mA loop, even a faulty one)"
 
 
 @pytest.mark.parametrize("overlap", [0, 1, 50], ids=["same start", "one sample back", "overlapping"])

@@ -1,0 +1,120 @@
+"""The NE 107 classification (pure): every category with its rule, their priority, and the
+travel deviation tracked across batches."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime, timedelta
+
+import numpy as np
+import pytest
+
+from app.services.ne107 import (
+    Observation, StatusRules, TravelCheck, TravelState, check_travel, classify, with_staleness,
+)
+from prognostics.valve import setpoint_to_command_ma
+
+RULES = StatusRules()
+
+
+def doc(status="tracking", stroke=4.0, limit=8.0, p10=1e7, p05=5e6, p50=2e7, p95=4e7):
+    return {"status": status, "stroke_time_s": stroke, "max_stroke_time_s": limit,
+            "rul_s": {"mean": p50, "p05": p05, "p10": p10, "p50": p50, "p95": p95}}
+
+
+def codes(status):
+    return [r.code for r in status.reasons]
+
+
+def test_a_healthy_converged_valve_is_good():
+    status = classify(Observation(doc()), RULES)
+    assert (status.category, status.reasons, status.rank) == ("good", (), 4)
+
+
+def test_friction_worn_valve_past_end_of_life_is_failure_even_while_tracking():
+    # the estimate is still "tracking" but the stroke takes longer than its limit
+    status = classify(Observation(doc(status="tracking", stroke=8.5, limit=8.0, p10=0.0, p05=0.0)), RULES)
+    assert status.category == "failure" and codes(status) == ["end_of_life"]
+    assert status.reasons[0].message == "past end of life: the 90 deg stroke takes 8.5 s, limit 8.0 s"
+    assert classify(Observation(doc(status="end_of_life", stroke=7.0)), RULES).category == "failure"
+    assert classify(Observation(doc(stroke=None)), RULES).category == "failure"  # never completes a stroke
+
+
+def test_maintenance_required_from_the_rul_quantile_at_the_confidence():
+    # confidence 0.9: P(EOL within 7 days of usage) >= 0.9 <=> RUL p10 <= 604800 s
+    assert classify(Observation(doc(p10=604800.0)), RULES).category == "maintenance_required"
+    assert classify(Observation(doc(p10=604801.0)), RULES).category == "good"
+    # a model's own horizon and confidence (0.5: the p50)
+    rules = StatusRules.from_overrides({"planning_horizon_s": 3600.0, "confidence": 0.5})
+    assert codes(classify(Observation(doc(p50=3600.0, p10=10.0)), rules)) == ["eol_within_horizon"]
+    assert classify(Observation(doc(p50=3601.0, p10=10.0)), rules).category == "good"
+    # an unbounded quantile (null) is never within the horizon
+    assert classify(Observation(doc(p10=None)), RULES).category == "good"
+
+
+def test_stroke_time_warning_is_out_of_specification():
+    assert codes(classify(Observation(doc(stroke=6.5, limit=8.0)), RULES)) == ["stroke_time_warning"]
+    assert classify(Observation(doc(stroke=6.4, limit=8.0)), RULES).category == "good"  # 0.8 x 8 = 6.4
+    rules = StatusRules.from_overrides({"stroke_time_warning_fraction": 0.5})
+    assert classify(Observation(doc(stroke=4.1, limit=8.0)), rules).category == "out_of_specification"
+
+
+def test_learning_stale_and_loop_fault_are_check_function_and_the_most_severe_wins():
+    learning = classify(Observation(doc(status="learning", p10=10.0)), RULES)
+    assert (learning.category, codes(learning)) == ("check_function", ["learning"])  # no maintenance call yet
+    stale = classify(Observation(doc(), received_age_s=901.0), RULES)
+    assert (stale.category, codes(stale)) == ("check_function", ["stale_telemetry"])
+    assert classify(Observation(doc(), received_age_s=900.0), RULES).category == "good"
+    fault = classify(Observation(doc(stroke=6.5), loop_fault_samples=3), RULES)
+    assert (fault.category, codes(fault)) == ("check_function", ["loop_fault", "stroke_time_warning"])
+    worst = classify(Observation(doc(stroke=9.0), loop_fault_samples=1, received_age_s=1e4), RULES)
+    assert worst.category == "failure" and codes(worst)[0] == "end_of_life"
+    assert classify(Observation(None), RULES).category == "check_function"  # no data yet
+
+
+def _batch(t0, seconds, setpoint_deg, position_deg):
+    t = t0 + np.arange(0, seconds, 0.1)
+    command = np.full(t.size, float(setpoint_to_command_ma(np.radians(setpoint_deg))))
+    return t, command, np.broadcast_to(np.asarray(position_deg, dtype=float), t.shape).copy()
+
+
+def test_travel_deviation_longer_than_its_limit_is_out_of_specification_across_batches():
+    rules = StatusRules.from_overrides({"travel_deviation_s": 30.0, "no_movement_s": 1e4})
+    # commanded to 90 deg, creeping from 0 towards 60: deviating all along
+    t, u, _ = _batch(0.0, 20.0, 90.0, 0.0)
+    first = check_travel(TravelState(), t, u, np.linspace(0, 30, t.size), 0.02, rules)
+    assert first.state.since_t == 0.0 and first.deviation_s == pytest.approx(19.9)
+    assert classify(Observation(doc(), first), rules).category == "good"
+    t, u, _ = _batch(20.0, 20.0, 90.0, 0.0)
+    second = check_travel(first.state, t, u, np.linspace(30, 60, t.size), 0.02, rules)
+    assert second.deviation_s == pytest.approx(39.9)
+    assert codes(classify(Observation(doc(), second), rules)) == ["travel_deviation"]
+    # it reaches the set-point: the run ends at the first sample back within the limit
+    t, u, _ = _batch(40.0, 10.0, 90.0, 89.0)
+    third = check_travel(second.state, t, u, np.full(t.size, 89.0), 0.02, rules)
+    assert third.state == TravelState() and third.deviation_s == pytest.approx(40.0)
+    t, u, y = _batch(50.0, 10.0, 90.0, 89.5)
+    assert check_travel(third.state, t, u, y, 0.02, rules).deviation_s == 0.0
+
+
+def test_no_movement_when_commanded_is_failure():
+    t, u, y = _batch(0.0, 70.0, 90.0, 10.0)  # stuck at 10 deg for 70 s while asked for 90
+    check = check_travel(TravelState(), t, u, y, 0.02, RULES)
+    assert check == TravelCheck(pytest.approx(69.9), True, TravelState(0.0, 10.0, 10.0))
+    status = classify(Observation(doc(), check), RULES)
+    assert status.category == "failure" and codes(status) == ["no_movement"]
+    # moving more than 1 deg meanwhile is not "no movement", only a deviation (shorter than 120 s)
+    moving = check_travel(TravelState(), t, u, np.linspace(10, 12, t.size), 0.02, RULES)
+    assert not moving.no_movement and classify(Observation(doc(), moving), RULES).category == "good"
+
+
+def test_stale_telemetry_is_judged_at_read_time_by_the_server_clock():
+    received = datetime(2026, 1, 1, tzinfo=UTC)
+    stored = classify(Observation(doc()), RULES).as_dict()
+    stale_at = received + timedelta(seconds=900)
+    fresh = with_staleness(stored, received_at=received, stale_at=stale_at, now=stale_at - timedelta(seconds=1))
+    assert fresh == {"category": "good", "reasons": []}
+    stale = with_staleness(stored, received_at=received, stale_at=stale_at, now=received + timedelta(seconds=1000))
+    assert stale == {"category": "check_function", "reasons": [
+        {"code": "stale_telemetry", "category": "check_function",
+         "message": "no telemetry received for 1000 s (limit 900 s)"}]}
+    assert with_staleness(None, received_at=None, stale_at=None, now=received)["category"] == "check_function"
