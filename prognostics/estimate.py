@@ -67,9 +67,11 @@ class ValveEstimate:
                    reacquisitions=int(d["reacquisitions"]))
 
 
-def initial_estimate(params: ValveParams, tuning: FilterTuning) -> ValveEstimate:
-    """The estimate of a valve that has sent nothing yet."""
-    return ValveEstimate(filter=initial_filter_state(params, tuning))
+def initial_estimate(params: ValveParams, tuning: FilterTuning, *, friction: float | None = None,
+                     wear_rate: float | None = None) -> ValveEstimate:
+    """The estimate of a valve that has sent nothing yet; ``friction`` and ``wear_rate`` as in
+    ``initial_filter_state`` (default: the model's nominal friction, the tuning's prior wear rate)."""
+    return ValveEstimate(filter=initial_filter_state(params, tuning, friction=friction, wear_rate=wear_rate))
 
 
 @dataclass(frozen=True, slots=True)

@@ -470,13 +470,25 @@ def run_filter(x, p, log_rho, converged, t_prev, u_prev, t, theta_d, z_deg, mode
     return log_rho, converged, repairs, reacq
 
 
-def initial_filter_state(params: ValveParams, tuning: FilterTuning) -> FilterState:
-    """Prior before the first sample; position and speed are set from the first measurement."""
+def initial_filter_state(params: ValveParams, tuning: FilterTuning, *, friction: float | None = None,
+                         wear_rate: float | None = None) -> FilterState:
+    """Prior before the first sample; position and speed are set from the first measurement.
+
+    ``friction`` (N m s/rad) and ``wear_rate`` (w_b, s/rad^2) centre the prior elsewhere than the
+    model's nominal friction and the tuning's prior wear rate (a repaired valve that is not as
+    good as new); their spreads stay the tuning's."""
     tuning = tuning.resolve(params)
-    nominal_friction = params.friction
-    mean = np.array([0.0, 0.0, nominal_friction, math.log(tuning.initial_wear_rate)])
+    start_friction = params.friction if friction is None else friction
+    start_wear_rate = tuning.initial_wear_rate if wear_rate is None else wear_rate
+    if not (math.isfinite(start_friction) and start_friction > 0):
+        raise ValveModelError(f"initial friction must be a positive finite number, was {friction!r}",
+                              field="friction", value=friction)
+    if not (math.isfinite(start_wear_rate) and start_wear_rate > 0):
+        raise ValveModelError(f"initial wear rate must be a positive finite number, was {wear_rate!r}",
+                              field="wear_rate", value=wear_rate)
+    mean = np.array([0.0, 0.0, start_friction, math.log(start_wear_rate)])
     cov = np.diag([1e-4, tuning.initial_speed_std**2,
-                   (tuning.initial_friction_rel_std * nominal_friction) ** 2,
+                   (tuning.initial_friction_rel_std * start_friction) ** 2,
                    tuning.initial_wear_rel_std**2])
     return FilterState(mean=mean, cov=cov, log_wear_noise=math.log(tuning.initial_wear_noise),
                        converged=False)

@@ -49,5 +49,8 @@ class ValveLife(Base):
     ended_by: Mapped[str | None] = mapped_column(String(16))
     usage_time_s: Mapped[float | None] = mapped_column(Float)  # at its end
     eol_usage_s: Mapped[float | None] = mapped_column(Float)
+    # where the filter started when not from the model's nominal state (a repair short of new)
+    start_friction: Mapped[float | None] = mapped_column(Float)
+    start_wear_rate: Mapped[float | None] = mapped_column(Float)
     # how the true EOL is known: "failed" (recorded) or "estimate" (crossed before a replacement)
     eol_source: Mapped[str | None] = mapped_column(String(16))

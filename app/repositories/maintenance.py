@@ -29,8 +29,10 @@ def last_event_t(session: Session, valve_id: str) -> float | None:
                           .order_by(MaintenanceEvent.t.desc()).limit(1))
 
 
-def add_life(session: Session, *, valve_id: str, life: int, model_id: str, started_t: float | None) -> ValveLife:
-    row = ValveLife(valve_id=valve_id, life=life, model_id=model_id, started_t=started_t)
+def add_life(session: Session, *, valve_id: str, life: int, model_id: str, started_t: float | None,
+             start_friction: float | None = None, start_wear_rate: float | None = None) -> ValveLife:
+    row = ValveLife(valve_id=valve_id, life=life, model_id=model_id, started_t=started_t,
+                    start_friction=start_friction, start_wear_rate=start_wear_rate)
     session.add(row)
     session.flush()
     return row

@@ -1,7 +1,8 @@
 """Recording maintenance events and starting a valve's next life; listing events and lives.
 
 A replacement or repair ends the current life and starts the next from the model's nominal
-state (the filter estimate is dropped; the next batch starts it afresh). The ended life keeps
+state (the filter estimate is dropped; the next batch starts it afresh), or, for a repair that
+leaves the valve short of new, from a given friction and wear-rate prior. The ended life keeps
 its snapshots, labelled with its number. Its true end of life is the usage time of a recorded
 failure, else that of the first prediction whose estimate had crossed end of life, else
 unknown (maintained before it wore out: such a life is not scored)."""
@@ -11,11 +12,15 @@ from __future__ import annotations
 from typing import Any
 
 from app.db.engine import Database
-from app.errors import Conflict, NotFound
+from prognostics import initial_estimate
+
+from app.errors import Conflict, InvalidInput, NotFound
 from app.models.maintenance import NEW_LIFE_KINDS
 from app.models.types import utcnow
 from app.repositories import maintenance as maintenance_repo
+from app.repositories import valve_models as models_repo
 from app.repositories import valves as valves_repo
+from app.services import model_objects
 
 # the valve's summary columns of a life that has no prognosis yet
 _NO_PROGNOSIS = {"estimate": None, "samples": 0, "usage_time_s": 0.0, "prognosis": None, "model_version": None,
@@ -34,11 +39,27 @@ def _event_view(event, starts_life: int | None) -> dict[str, Any]:
 def _life_view(life) -> dict[str, Any]:
     return {"life": life.life, "model_id": life.model_id, "started_t": life.started_t, "ended_t": life.ended_t,
             "ended_by": life.ended_by, "usage_time_s": life.usage_time_s, "eol_usage_s": life.eol_usage_s,
-            "eol_source": life.eol_source}
+            "eol_source": life.eol_source, "start_friction": life.start_friction,
+            "start_wear_rate": life.start_wear_rate}
 
 
-def record_event(db: Database, *, valve_id: str, kind: str, t: float, note: str | None) -> dict[str, Any]:
-    """Record one event -> its view; ``replaced``/``repaired`` start the valve's next life."""
+def _start_estimate(session, model_id: str, start: dict[str, float | None]) -> dict[str, Any]:
+    """The stored estimate a life given ``start`` begins from (InvalidInput when it is at or past
+    the model's end of life)."""
+    model = models_repo.get(session, model_id)
+    params, tuning = model_objects.physics(model.model_id, model.version, model.params, model.tuning)
+    friction = start.get("friction")
+    if friction is not None and friction >= params.eol_friction:
+        raise InvalidInput(f"start.friction = {friction!r} N m s/rad is at or past the end-of-life friction "
+                           f"{params.eol_friction:.6g} of model {model_id!r}: record failed, or a repair that "
+                           "leaves it below", loc=("body", "start", "friction"))
+    return initial_estimate(params, tuning, friction=friction, wear_rate=start.get("wear_rate")).to_dict()
+
+
+def record_event(db: Database, *, valve_id: str, kind: str, t: float, note: str | None,
+                 start: dict[str, float | None] | None = None) -> dict[str, Any]:
+    """Record one event -> its view; ``replaced``/``repaired`` start the valve's next life, from
+    ``start`` (``friction``, ``wear_rate``; None each for the model's) when given."""
     with db.write() as session:
         valve = valves_repo.lock(session, [valve_id]).get(valve_id)
         if valve is None:
@@ -48,6 +69,10 @@ def record_event(db: Database, *, valve_id: str, kind: str, t: float, note: str 
             raise Conflict(f"t = {t!r} is before the valve's last event, t = {last_event!r}; events are "
                            "recorded in time order", loc=("body", "t"), type_="event_out_of_order")
         new_life = kind in NEW_LIFE_KINDS
+        if start is not None and not new_life:
+            raise InvalidInput(f"start: only a repaired or replaced event starts a new life, this one is {kind!r}",
+                               loc=("body", "start"))
+        start = {k: v for k, v in (start or {}).items() if v is not None} or None
         if new_life and valve.last_t is not None and t < valve.last_t:
             raise Conflict(f"t = {t!r} is before the last accepted sample, t = {valve.last_t!r}: samples after "
                            f"a {kind} valve belong to its next life", loc=("body", "t"),
@@ -70,10 +95,14 @@ def record_event(db: Database, *, valve_id: str, kind: str, t: float, note: str 
         valve.life += 1
         for column, value in _NO_PROGNOSIS.items():
             setattr(valve, column, value)
+        if start is not None:
+            valve.estimate = _start_estimate(session, valve.model_id, start)
         # telemetry of the new life starts after the event
         valve.last_t = t if valve.last_t is None else max(valve.last_t, t)
         valve.updated_at = utcnow()
-        maintenance_repo.add_life(session, valve_id=valve_id, life=valve.life, model_id=valve.model_id, started_t=t)
+        maintenance_repo.add_life(session, valve_id=valve_id, life=valve.life, model_id=valve.model_id, started_t=t,
+                                  start_friction=(start or {}).get("friction"),
+                                  start_wear_rate=(start or {}).get("wear_rate"))
         session.flush()
         return _event_view(event, valve.life)
 

@@ -11,8 +11,10 @@ from numba import njit
 
 from prognostics import FilterTuning, ValveParams, ingest, initial_estimate
 from prognostics.simulate import Scenario, simulate
+from prognostics.errors import ValveModelError
 from prognostics.ukf import (
     cholesky_lower,
+    initial_filter_state,
     merwe_weights,
     repair_covariance,
     sigma_points,
@@ -206,3 +208,15 @@ def test_moving_time_per_substep_sees_strokes_a_slow_logger_misses():
     assert got[1] == pytest.approx(truth, abs=0.02)
     # the slow log sees each command up to 0.45 s late, and its filter follows the strokes anyway
     assert got[10] == pytest.approx(truth, abs=0.06)
+
+
+def test_a_given_starting_friction_and_wear_rate_centre_the_prior_with_the_tunings_spreads():
+    params, tuning = ValveParams(), FilterTuning()
+    nominal = initial_filter_state(params, tuning)
+    started = initial_filter_state(params, tuning, friction=1.7, wear_rate=3e-6)
+    assert started.mean[2] == 1.7 and started.mean[3] == math.log(3e-6)
+    assert started.cov[2, 2] == pytest.approx((tuning.initial_friction_rel_std * 1.7) ** 2, rel=1e-15)
+    assert started.cov[3, 3] == nominal.cov[3, 3] and started.mean[:2].tolist() == nominal.mean[:2].tolist()
+    for bad in ({"friction": 0.0}, {"friction": math.nan}, {"wear_rate": -1e-6}, {"wear_rate": math.inf}):
+        with pytest.raises(ValveModelError):
+            initial_filter_state(params, tuning, **bad)

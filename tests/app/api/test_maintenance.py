@@ -6,6 +6,7 @@ gives the ended life its true end."""
 from __future__ import annotations
 
 import pytest
+from prognostics import FilterTuning, ValveParams, ingest, initial_estimate
 
 from app.models.types import utcnow
 from app.repositories import telemetry as telemetry_repo
@@ -53,9 +54,11 @@ def test_replacement_starts_a_new_life_and_keeps_the_old_history(registered, sam
                                                                                  ("replaced", 1, 2)]
     assert events["lives"] == [
         {"life": 1, "model_id": "m1", "started_t": None, "ended_t": t_fail + 1.0, "ended_by": "replaced",
-         "usage_time_s": old["usage_time_s"], "eol_usage_s": old["usage_time_s"], "eol_source": "failed"},
+         "usage_time_s": old["usage_time_s"], "eol_usage_s": old["usage_time_s"], "eol_source": "failed",
+         "start_friction": None, "start_wear_rate": None},
         {"life": 2, "model_id": "m1", "started_t": t_fail + 1.0, "ended_t": None, "ended_by": None,
-         "usage_time_s": None, "eol_usage_s": None, "eol_source": None},
+         "usage_time_s": None, "eol_usage_s": None, "eol_source": None, "start_friction": None,
+         "start_wear_rate": None},
     ]
 
 
@@ -89,12 +92,43 @@ def test_preventive_replacement_has_no_true_end(registered, samples):
     ({"kind": "replaced", "t": "soon"}, 422, ["body", "t"]),
     ({"kind": "replaced", "t": 1.0, "note": "x" * 1001}, 422, ["body", "note"]),
     ({"kind": "replaced", "t": 1.0, "by": "me"}, 422, ["body", "by"]),
+    ({"kind": "inspected", "t": 1.0, "start": {"friction": 1.2}}, 422, ["body", "start"]),
+    ({"kind": "repaired", "t": 1.0, "start": {"friction": 0.0}}, 422, ["body", "start", "friction"]),
+    ({"kind": "repaired", "t": 1.0, "start": {"friction": 1.2, "b": 1}}, 422, ["body", "start", "b"]),
+    ({"kind": "repaired", "t": 1.0, "start": {"wear_rate": -1e-6}}, 422, ["body", "start", "wear_rate"]),
+    # at or past the model's end-of-life friction (default model: about 2.3 N m s/rad)
+    ({"kind": "repaired", "t": 1.0, "start": {"friction": 25.0}}, 422, ["body", "start", "friction"]),
 ])
 def test_bad_events_are_422_and_change_nothing(registered, body, status, loc):
     response = registered.post(f"{API}/valves/v1/events", json=body)
     assert response.status_code == status
     assert response.json()["detail"][0]["loc"] == loc
     assert registered.get(f"{API}/valves/v1/events").json()["items"] == []
+
+
+def test_a_repair_short_of_new_starts_the_next_life_from_the_given_friction(registered, samples):
+    """The new life's first batch gives exactly what the library gives from that starting state."""
+    first, second = samples.slice(0, 600), samples.slice(620, 1220)
+    registered.post(f"{API}/valves/v1/telemetry", json=first.body())
+    start = {"friction": 1.3, "wear_rate": 2e-5}
+    repaired = _post_start(registered, "repaired", float(first.t[-1]) + 1.0, start)
+    assert repaired.status_code == 201 and repaired.json()["starts_life"] == 2
+    life = registered.get(f"{API}/valves/v1/events").json()["lives"][1]
+    assert (life["start_friction"], life["start_wear_rate"]) == (1.3, 2e-5)
+
+    served = registered.post(f"{API}/valves/v1/telemetry", json=second.body()).json()["prognosis"]
+    params = ValveParams()
+    expected = ingest(params, FilterTuning(), initial_estimate(params, FilterTuning(), friction=1.3, wear_rate=2e-5),
+                      second.t, second.command_ma, second.position_deg).estimate
+    nominal = ingest(params, FilterTuning(), initial_estimate(params, FilterTuning()),
+                     second.t, second.command_ma, second.position_deg).estimate
+    assert served["life"] == 2
+    assert served["friction"]["mean"] == float(expected.filter.mean[2])
+    assert served["friction"]["mean"] != pytest.approx(float(nominal.filter.mean[2]), rel=1e-6)
+
+
+def _post_start(client, kind, t, start):
+    return client.post(f"{API}/valves/v1/events", json={"kind": kind, "t": t, "start": start})
 
 
 def test_events_out_of_order_or_before_telemetry_are_409(registered, samples):
