@@ -86,6 +86,8 @@ def get_history(
                         **error_responses(409, what={409: "t is before the valve's last event (events are "
                                                           "recorded in time order)"})})
 def post_event(valve_id: ValveId, body: EventIn, _: AdminAccess, db: DbDep) -> dict:
+    """Record a maintenance event. ``start`` is only for a repaired or replaced event and its
+    friction must be below the model's end-of-life friction (else 422)."""
     return maintenance_service.record_event(db, valve_id=valve_id, kind=body.kind, t=body.t, note=body.note,
                                             start=None if body.start is None else body.start.model_dump())
 
