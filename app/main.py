@@ -15,6 +15,7 @@ from app.api.auth import FailedKeyLimiter
 from app.api.blocking import IngestAdmission, make_executor, make_prognostics_executor
 from app.api.request_guard import RequestGuard
 from app.api.routes import dashboard_data, health, maintenance, models, scorecard, telemetry, valves, ws
+from app.api.routes import webhooks as webhook_routes
 from app.dashboard import install as install_dashboard
 from app.db.checkpointer import WalCheckpointer
 from app.db.engine import Database
@@ -53,10 +54,12 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
         if start_worker:
             from app.services.retention import RetentionPolicy
             from app.worker import WorkerThread
+            from app.worker.webhook_delivery import DeliveryPolicy
 
             worker = WorkerThread(db, poll_s=settings.worker_poll_s, lease_s=settings.job_lease_s,
                                   max_attempts=settings.job_max_attempts,
-                                  retention=RetentionPolicy.from_settings(settings))
+                                  retention=RetentionPolicy.from_settings(settings),
+                                  webhooks=DeliveryPolicy.from_settings(settings))
             worker.start()
         try:
             yield
@@ -88,5 +91,6 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
     for router in (models.router, valves.router, telemetry.router, maintenance.router, scorecard.router,
                    dashboard_data.router, ws.router):
         app.include_router(router, prefix=API_PREFIX)
+    app.include_router(webhook_routes.router, prefix=API_PREFIX)
     install_dashboard(app)
     return app

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ipaddress
+import re
 from collections.abc import Mapping
 from functools import lru_cache
 from types import MappingProxyType
@@ -16,6 +17,8 @@ ROLES: tuple[str, ...] = ("admin", "ingest", "read")
 
 DEFAULT_DATABASE_URL = "sqlite:///./valve_health.db"
 MIN_API_KEY_LENGTH = 16  # characters; a shorter key is refused at start
+# an entry of VALVE_HEALTH_WEBHOOK_HOSTS: a DNS name, an IPv4 address or a bracketed IPv6 address
+WEBHOOK_HOST_RE = re.compile(r"[A-Za-z0-9](?:[A-Za-z0-9.-]{0,252})|\[[0-9A-Fa-f:.]+\]")
 
 
 class UnsafeSettingsError(RuntimeError):
@@ -141,6 +144,44 @@ class Settings(BaseSettings):
     # instead of inside the commit that fills it (a ~25 ms pause in that request); 0 leaves
     # checkpoints to SQLite
     sqlite_checkpoint_s: float = Field(1.0, ge=0)
+
+    # outbound webhooks (app/services/webhooks.py, app/worker/webhook_delivery.py): hosts a
+    # webhook URL may name (comma-separated; unset: any host), tries before a delivery is dead,
+    # the backoff after failed try n (min(cap, base * 2**(n-1)), less up to 20% jitter), the bound
+    # on each phase of one request, the claim a worker holds on a delivery while it tries it
+    # (a claim older than that is taken for a dead worker's), the poll and the requests at once
+    webhook_hosts: str = ""
+    webhook_max_attempts: int = Field(15, ge=1, le=100)
+    webhook_backoff_base_s: float = Field(10.0, gt=0, le=86400)
+    webhook_backoff_cap_s: float = Field(6 * 3600.0, gt=0, le=7 * 86400)
+    webhook_timeout_s: float = Field(15.0, gt=0, le=120)
+    webhook_lease_s: float = Field(120.0, gt=0, le=86400)
+    webhook_poll_s: float = Field(1.0, gt=0, le=3600)
+    webhook_concurrency: int = Field(4, ge=1, le=64)
+
+    @field_validator("webhook_hosts")
+    @classmethod
+    def _check_webhook_hosts(cls, value: str) -> str:
+        for position, raw in enumerate(value.split(",")):
+            host = raw.strip()
+            if host and not WEBHOOK_HOST_RE.fullmatch(host):
+                raise ValueError(f"entry {position} ({host[:64]!r}) is not a host name or IP address "
+                                 "(no scheme, port or path)")
+        return value
+
+    @property
+    def webhook_host_list(self) -> tuple[str, ...]:
+        """The allow-list of webhook hosts, lower case; empty: any host."""
+        return tuple(h.strip().lower().strip("[]") for h in self.webhook_hosts.split(",") if h.strip())
+
+    @model_validator(mode="after")
+    def _webhook_lease_outlasts_a_request(self) -> "Settings":
+        # one request is connect + write + read, each bounded by the timeout
+        if self.webhook_lease_s <= 3 * self.webhook_timeout_s:
+            raise ValueError(f"VALVE_HEALTH_WEBHOOK_LEASE_S ({self.webhook_lease_s:g}) must exceed three times "
+                             f"VALVE_HEALTH_WEBHOOK_TIMEOUT_S ({self.webhook_timeout_s:g}): a claim must "
+                             "outlast a request")
+        return self
 
     @field_validator("api_keys")
     @classmethod

@@ -13,7 +13,11 @@ def cmd_worker(args: argparse.Namespace) -> int:
     from app.db.engine import Database
     from app.services.retention import RetentionPolicy
     from app.worker import run_forever
+    from app.worker.webhook_delivery import DeliveryPolicy
 
+    from app import log_redaction
+
+    log_redaction.install()
     settings = load_settings()
     check_database(settings.database_url)
     db = Database.from_settings(settings)
@@ -23,7 +27,8 @@ def cmd_worker(args: argparse.Namespace) -> int:
     try:
         run_forever(db, stop=stop, poll_s=args.poll_s or settings.worker_poll_s,
                     lease_s=settings.job_lease_s, max_attempts=settings.job_max_attempts,
-                    retention=RetentionPolicy.from_settings(settings))
+                    retention=RetentionPolicy.from_settings(settings),
+                    webhooks=DeliveryPolicy.from_settings(settings))
     finally:
         db.dispose()
     return 0

@@ -5,6 +5,7 @@ from app.models.maintenance import MaintenanceEvent, ValveLife
 from app.models.telemetry import PrognosisSnapshot, TelemetryBatch, TelemetryRollup
 from app.models.valve import Valve
 from app.models.valve_model import Surrogate, ValveModel
+from app.models.webhook import Webhook, WebhookDelivery
 
 __all__ = ["MaintenanceEvent", "PrognosisSnapshot", "RefitJob", "Surrogate", "TelemetryBatch", "TelemetryRollup",
-           "Valve", "ValveLife", "ValveModel"]
+           "Valve", "ValveLife", "ValveModel", "Webhook", "WebhookDelivery"]

@@ -21,6 +21,7 @@ from app.repositories import maintenance as maintenance_repo
 from app.repositories import valve_models as models_repo
 from app.repositories import valves as valves_repo
 from app.services import model_objects
+from app.services.webhooks import enqueue
 
 # the valve's summary columns of a life that has no prognosis yet
 _NO_PROGNOSIS = {"estimate": None, "samples": 0, "usage_time_s": 0.0, "prognosis": None, "model_version": None,
@@ -86,7 +87,9 @@ def record_event(db: Database, *, valve_id: str, kind: str, t: float, note: str 
         if kind == "failed" and life.eol_usage_s is None:
             life.eol_usage_s, life.eol_source = usage, "failed"
         if not new_life:
-            return _event_view(event, None)
+            view = _event_view(event, None)
+            enqueue(session, "maintenance.recorded", view)
+            return view
         if life.eol_usage_s is None:
             crossed = maintenance_repo.first_end_of_life_usage(session, valve_id, valve.life)
             if crossed is not None:
@@ -104,7 +107,9 @@ def record_event(db: Database, *, valve_id: str, kind: str, t: float, note: str 
                                   start_friction=(start or {}).get("friction"),
                                   start_wear_rate=(start or {}).get("wear_rate"))
         session.flush()
-        return _event_view(event, valve.life)
+        view = _event_view(event, valve.life)
+        enqueue(session, "maintenance.recorded", view)
+        return view
 
 
 def list_events(db: Database, *, valve_id: str) -> dict[str, Any]:

@@ -24,6 +24,7 @@ from app.db.engine import Database
 from app.repositories import jobs as jobs_repo
 from app.repositories import valve_models as models_repo
 from app.services.retention import RetentionPolicy, prune
+from app.worker.webhook_delivery import DeliveryPolicy, DeliveryThread
 
 log = logging.getLogger("valve_health.worker")
 
@@ -133,11 +134,15 @@ def _prune(db: Database, retention: RetentionPolicy) -> None:
 
 def run_forever(db: Database, *, stop: threading.Event, poll_s: float = 1.0, lease_s: float = 1800.0,
                 max_attempts: int = 3, worker_id: str | None = None, fit: FitFunction = fit_surrogate,
-                retention: RetentionPolicy | None = None) -> None:
+                retention: RetentionPolicy | None = None, webhooks: DeliveryPolicy | None = None) -> None:
     """Poll until ``stop`` is set; drains the queue before sleeping. With ``retention``, prunes
-    raw telemetry at start and every ``retention.interval_s`` between jobs."""
+    raw telemetry at start and every ``retention.interval_s`` between jobs. With ``webhooks``,
+    delivers the webhook outbox in a thread of its own meanwhile."""
     worker_id = worker_id or default_worker_id()
     log.info("refit worker %s started", worker_id)
+    delivery = DeliveryThread(db, webhooks, stop=stop, worker_id=worker_id) if webhooks is not None else None
+    if delivery is not None:
+        delivery.start()
     next_prune = time.monotonic()
     while not stop.is_set():
         if retention is not None and time.monotonic() >= next_prune:
@@ -150,6 +155,8 @@ def run_forever(db: Database, *, stop: threading.Event, poll_s: float = 1.0, lea
             job_id = None
         if job_id is None:
             stop.wait(poll_s)
+    if delivery is not None:
+        delivery.join()
     log.info("refit worker %s stopped", worker_id)
 
 
@@ -157,12 +164,12 @@ class WorkerThread:
     """The worker run inside the API process (``valve-health serve`` without --no-worker)."""
 
     def __init__(self, db: Database, *, poll_s: float, lease_s: float, max_attempts: int = 3,
-                 retention: RetentionPolicy | None = None) -> None:
+                 retention: RetentionPolicy | None = None, webhooks: DeliveryPolicy | None = None) -> None:
         self._stop = threading.Event()
         self._thread = threading.Thread(
             target=run_forever, name="refit-worker", daemon=True,
             kwargs={"db": db, "stop": self._stop, "poll_s": poll_s, "lease_s": lease_s,
-                    "max_attempts": max_attempts, "retention": retention})
+                    "max_attempts": max_attempts, "retention": retention, "webhooks": webhooks})
 
     def start(self) -> None:
         self._thread.start()

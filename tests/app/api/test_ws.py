@@ -386,6 +386,8 @@ def test_no_key_reaches_the_server_log(database_url, tmp_path):
     ("GET /ws?TOKEN%3Dabc", "GET /ws?TOKEN%3DREDACTED"),
     ("Authorization: Bearer abc.def", "Authorization: Bearer REDACTED"),
     ("no key here: tokens=3", "no key here: tokens=3"),
+    ("[parameters: ('ops', 'https://h/x', 'whsec_MfKQ9r8G+/KY=', '[]')]",
+     "[parameters: ('ops', 'https://h/x', 'whsec_REDACTED', '[]')]"),
 ])
 def test_redaction_of_one_line(line, expected):
     from app.log_redaction import redact

@@ -16,7 +16,7 @@ from app.db.migrate import downgrade, upgrade
 from tests.conftest import POSTGRES_URL, _with_search_path
 
 TABLES = {"valve_models", "surrogates", "refit_jobs", "valves", "telemetry_batches", "telemetry_rollups",
-          "prognosis_snapshots"}
+          "prognosis_snapshots", "webhooks", "webhook_deliveries"}
 
 
 @pytest.fixture
