@@ -26,12 +26,11 @@ class ServiceError(Exception):
 
     default_type = "service_error"
 
-    def detail(self) -> list[dict[str, Any]]:
-        """FastAPI's validation-error shape, so clients parse every 4xx the same way."""
-        item: dict[str, Any] = {"msg": self.message, "type": self.type}
-        if self.loc is not None:
-            item["loc"] = list(self.loc)
-        return [item]
+    def items(self) -> list[dict[str, Any]] | None:
+        """The field it concerns as the error body's ``errors`` list; None when it names none."""
+        if self.loc is None:
+            return None
+        return [{"loc": list(self.loc), "msg": self.message, "type": self.type}]
 
 
 class NotFound(ServiceError):

@@ -1,4 +1,6 @@
-"""Translating service and library errors into HTTP responses (FastAPI's ``detail`` list shape)."""
+"""Translating service and library errors into HTTP responses, all in one body shape:
+``{"detail": message, "type": code, "errors": [{"loc", "msg", "type"}, ...]}``, ``errors`` only
+where the problem lies in named fields."""
 
 from __future__ import annotations
 
@@ -23,6 +25,24 @@ from app.errors import (
 log = logging.getLogger("valve_health.api")
 
 STATUS = {NotFound: 404, InvalidInput: 422, PayloadTooLarge: 413, StaleBatch: 409, Conflict: 409}
+# the ``type`` of an error raised as a bare HTTP status
+STATUS_TYPES = {400: "bad_request", 401: "unauthorized", 403: "forbidden", 404: "not_found",
+                405: "method_not_allowed", 409: "conflict", 413: "payload_too_large",
+                415: "unsupported_media_type", 422: "value_error", 429: "too_many_requests",
+                503: "unavailable"}
+MAX_SUMMARISED = 3  # field problems quoted in a validation error's detail line
+
+
+def error_body(message: str, type_: str, errors: list[dict[str, Any]] | None = None) -> dict[str, Any]:
+    """The one error body of every status."""
+    body: dict[str, Any] = {"detail": message, "type": type_}
+    if errors:
+        body["errors"] = errors
+    return body
+
+
+def http_error_body(exc: StarletteHTTPException) -> dict[str, Any]:
+    return error_body(str(exc.detail), STATUS_TYPES.get(exc.status_code, "http_error"))
 
 
 def _status(exc: ServiceError) -> int:
@@ -33,12 +53,14 @@ def _status(exc: ServiceError) -> int:
 
 
 async def _service_error(_request: Request, exc: ServiceError) -> JSONResponse:
-    return JSONResponse({"detail": exc.detail()}, status_code=_status(exc))
+    return JSONResponse(error_body(exc.message, exc.type, exc.items()), status_code=_status(exc))
 
 
 async def _prognostics_error(_request: Request, exc: PrognosticsError) -> JSONResponse:
     # services translate the errors they expect; anything else from the library is still bad input
-    return JSONResponse({"detail": [{"msg": str(exc), "type": type(exc).__name__}]}, status_code=422)
+    field = getattr(exc, "field", None)
+    errors = [{"loc": ["body", field], "msg": str(exc), "type": type(exc).__name__}] if field else None
+    return JSONResponse(error_body(str(exc), type(exc).__name__, errors), status_code=422)
 
 
 async def _database_error(request: Request, exc: Exception) -> JSONResponse:
@@ -50,8 +72,8 @@ async def _database_error(request: Request, exc: Exception) -> JSONResponse:
     log.warning("database unavailable for %s %s: %s", request.method, request.url.path, reason)
     retry_after_s = request.app.state.settings.database_retry_after_s
     return JSONResponse(
-        {"detail": [{"msg": f"the database is unavailable ({reason}); nothing was stored, "
-                            f"retry after {retry_after_s} s", "type": "database_unavailable"}]},
+        error_body(f"the database is unavailable ({reason}); nothing was stored, retry after {retry_after_s} s",
+                   "database_unavailable"),
         status_code=503, headers={"Retry-After": str(retry_after_s)})
 def _short(value: Any) -> Any:
     """A bad input as echoed back: numbers, booleans and short strings as they are, anything
@@ -79,9 +101,19 @@ def _item(error: dict[str, Any]) -> dict[str, Any]:
     return item
 
 
+def _summary(items: list[dict[str, Any]]) -> str:
+    """One line for a validation error's ``detail``: its problem, or how many and the first few."""
+    if len(items) == 1:
+        return items[0]["msg"]
+    quoted = "; ".join(item["msg"] for item in items[:MAX_SUMMARISED])
+    return f"{len(items)} problems: {quoted}{'; …' if len(items) > MAX_SUMMARISED else ''}"
+
+
 async def _validation_error(_request: Request, exc: RequestValidationError) -> JSONResponse:
-    """FastAPI's 422 with every echoed input cut short (a 1 MB bad value is not sent back)."""
-    return JSONResponse({"detail": jsonable_encoder([_item(e) for e in exc.errors()])}, status_code=422)
+    """422 naming every bad field, each echoed input cut short (a 1 MB bad value is not sent back)."""
+    items = jsonable_encoder([_item(e) for e in exc.errors()])
+    type_ = items[0]["type"] if len(items) == 1 else "validation_error"
+    return JSONResponse(error_body(_summary(items), type_, items), status_code=422)
 
 
 @lru_cache(maxsize=4)
@@ -93,14 +125,17 @@ def _path_methods(app: FastAPI) -> tuple[tuple[re.Pattern[str], str], ...]:
 
 
 async def _http_error(request: Request, exc: StarletteHTTPException) -> Response:
-    """Starlette's answer, except that a 405 lists in ``Allow`` every method the path has
-    (Starlette names only those of the first route that matched it)."""
+    """A bare HTTP status in the one error body; a 405 lists in ``Allow`` every method the path
+    has (Starlette names only those of the first route that matched it)."""
+    headers = dict(exc.headers or {})
     if exc.status_code == 405:
         for pattern, methods in _path_methods(request.app):
             if pattern.match(request.url.path):
-                exc.headers = {**(exc.headers or {}), "Allow": methods}
+                headers["Allow"] = methods
                 break
-    return await http_exception_handler(request, exc)
+    if exc.status_code in (204, 304):  # no body allowed
+        return await http_exception_handler(request, exc)
+    return JSONResponse(http_error_body(exc), status_code=exc.status_code, headers=headers)
 
 
 def register(app: FastAPI) -> None:

@@ -1,5 +1,5 @@
 """The OpenAPI document's error responses: every status an operation can answer is declared
-there with the one error body the service sends (``{"detail": ...}``), so clients and contract
+there with the one error body the service sends (``{"detail", "type", "errors"?}``), so clients and contract
 tests know all of them."""
 
 from __future__ import annotations
@@ -14,13 +14,19 @@ from pydantic import BaseModel, ConfigDict, Field
 class ErrorItem(BaseModel):
     model_config = ConfigDict(extra="allow")
 
+    loc: list[str | int] = Field(description="where: body/path/query, field, index")
     msg: str = Field(description="the problem, with the bad value (cut to 64 characters)")
     type: str
-    loc: list[str | int] | None = Field(None, description="where: body/path/query, field, index")
 
 
 class ErrorOut(BaseModel):
-    detail: str | list[ErrorItem] = Field(description="a message, or one item per problem")
+    """Every error, whatever its status."""
+
+    detail: str = Field(description="the problem in one line (for a person)")
+    type: str = Field(description="what kind of problem, for programs: e.g. unauthorized, not_found, "
+                                  "missing (a 422 on one field names its problem), validation_error (several), event_out_of_order, database_unavailable")
+    errors: list[ErrorItem] | None = Field(None, description="one item per bad field, when the problem lies in "
+                                                             "named fields (always for a 422 on input)")
 
 
 GENERIC = {

@@ -13,6 +13,7 @@ import orjson
 from fastapi import HTTPException, status
 
 from app.api.auth import FailedKeyLimiter, authenticate, bearer_key, role_for, too_many_failures
+from app.api.errors import http_error_body
 from app.settings import Settings
 
 Scope = MutableMapping[str, Any]
@@ -146,7 +147,7 @@ def _headers(scope: Scope) -> dict[str, str]:
 
 
 async def _respond(send: Send, refusal: HTTPException) -> None:
-    body = orjson.dumps({"detail": refusal.detail})
+    body = orjson.dumps(http_error_body(refusal))
     headers = [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
                *((k.lower().encode(), v.encode()) for k, v in (refusal.headers or {}).items())]
     await send({"type": "http.response.start", "status": refusal.status_code, "headers": headers})

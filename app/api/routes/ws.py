@@ -14,6 +14,7 @@ from fastapi import APIRouter, HTTPException, Query, WebSocket, status
 from fastapi.responses import JSONResponse
 
 from app.api.auth import FailedKeyLimiter, authorize, bearer_key, role_for, too_many_failures
+from app.api.errors import http_error_body
 from app.api.request_guard import client_address
 from app.events.hub import EventHub, Subscription
 from app.schemas.identifiers import ID_PATTERN, TEXT_PATTERN
@@ -31,7 +32,7 @@ async def _deny(websocket: WebSocket, refusal: HTTPException) -> None:
     message = str(refusal.detail)
     if "websocket.http.response" in websocket.scope.get("extensions", {}):
         await websocket.send_denial_response(
-            JSONResponse({"detail": [{"msg": message, "type": "refused"}]},
+            JSONResponse(http_error_body(refusal),
                          status_code=refusal.status_code, headers=refusal.headers))
     else:
         code = (status.WS_1013_TRY_AGAIN_LATER if refusal.status_code == 429

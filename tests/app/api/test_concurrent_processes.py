@@ -89,7 +89,7 @@ def test_two_processes_same_and_different_valves_and_retried_batch_ids(postgres_
                           key=lambda bt: bt.batch_id)
         for (vid, _), ans in final.items():
             if ans.status == 409:  # only the shared valve can see a batch that lost the race
-                assert vid == shared and ans.body["detail"][0]["type"] == "stale_batch", ans.body
+                assert vid == shared and ans.body["type"] == "stale_batch", ans.body
             else:
                 assert (ans.body["accepted"], ans.body["duplicate"]) == (BATCH, False), ans.body
         assert len(accepted) >= COUNT // 2  # each logger's own batches are in order: at least half go in

@@ -185,7 +185,7 @@ def test_read_only_then_locked_sqlite_file_answers_503_then_recovers(samples, tm
             assert c.get(f"{server.base_url}{API}/valves").json()["total"] == 1  # reads work
             answer = post(c, server.base_url, batches[0])
             _assert_unavailable(answer)
-            assert "readonly" in answer.body["detail"][0]["msg"]
+            assert "readonly" in answer.body["detail"]
             r = c.put(f"{server.base_url}{API}/valves/v2", json={"model_id": "m1"})
             assert (r.status_code, r.headers.get("retry-after")) == (503, str(RETRY_AFTER_S))
             for f in tmp_path.glob(f"{path.name}*"):  # the file and the -wal/-shm SQLite made like it
@@ -199,7 +199,7 @@ def test_read_only_then_locked_sqlite_file_answers_503_then_recovers(samples, tm
                 locker.execute("BEGIN EXCLUSIVE")  # another process's writer holding the lock
                 answer = post(c, server.base_url, batches[2])
                 _assert_unavailable(answer)
-                assert "locked" in answer.body["detail"][0]["msg"]
+                assert "locked" in answer.body["detail"]
                 assert answer.elapsed_s < BOUND_S
                 assert c.get(f"{server.base_url}{API}/valves/v1/prognosis").status_code == 200  # WAL: reads go on
             finally:

@@ -59,7 +59,7 @@ def test_deeply_nested_unauthenticated_body_is_401(secured):
     for path in (f"{API}/models/m2", f"{API}/valves/v2"):
         response = secured.put(path, content=body, headers=JSON)
         assert response.status_code == 401, response.text
-        assert response.json() == {"detail": "missing API key: send Authorization: Bearer KEY"}
+        assert response.json() == {"detail": "missing API key: send Authorization: Bearer KEY", "type": "unauthorized"}
 
 
 @pytest.mark.parametrize("declared", [True, False])
@@ -95,7 +95,8 @@ def test_the_telemetry_limit_holds_while_streaming(make_client):
     result = call(client.app, "POST", f"{API}/telemetry", headers=JSON, chunks=endless(1024))
     assert result.status == 413
     assert result.chunks_read == 5
-    assert orjson.loads(result.body) == {"detail": "request body exceeds this endpoint's limit of 4096 bytes"}
+    assert orjson.loads(result.body) == {"detail": "request body exceeds this endpoint's limit of 4096 bytes",
+                                         "type": "payload_too_large"}
 
 
 # -- 2. sample times from the future; resetting a valve -----------------------------------------
@@ -111,7 +112,7 @@ def test_a_future_time_is_422_and_does_not_block_the_valve(registered, bad_t):
                                                           "position_deg": [45.0, 45.0]}]})):
         response = registered.post(path, json=body)
         assert response.status_code == 422, response.text
-        error = response.json()["detail"][0]
+        error = response.json()["errors"][0]
         loc = ["body", "t", 1] if "valves" in path else ["body", "batches", 0, "t", 1]
         assert error["loc"] == loc
         assert error["type"] == "future_time"
@@ -138,7 +139,7 @@ def test_the_tolerance_is_a_setting(make_client, db):
     assert client.put(f"{API}/valves/v1", json={"model_id": "m1"}).status_code == 201
     response = client.post(f"{API}/valves/v1/telemetry", json=_batch(time.time() + 20.0))
     assert response.status_code == 422
-    assert "more than 10 s ahead" in response.json()["detail"][0]["msg"]
+    assert "more than 10 s ahead" in response.json()["detail"]
 
 
 def test_an_admin_reset_lets_a_valve_start_over(secured):
@@ -181,7 +182,7 @@ def test_offsets_are_bounded(client, path, offset, status):
     if status == 200:
         assert response.json()["items"] == []
     else:
-        assert response.json()["detail"][0]["loc"] == ["query", "offset"]
+        assert response.json()["errors"][0]["loc"] == ["query", "offset"]
 
 
 @pytest.mark.parametrize("char", ["\x00", "\x1f", "\x7f", "\n"])
@@ -193,13 +194,13 @@ def test_control_characters_are_422_in_every_string(registered, char):
     for path, params in ((f"{API}/valves", {}), (f"{API}/prognoses", {}), (f"{API}/maintenance/due", {"horizon_s": 1})):
         response = registered.get(path, params={**params, "site": f"north{char}"})
         assert response.status_code == 422, (path, response.text)
-        assert response.json()["detail"][0]["loc"] == ["query", "site"]
+        assert response.json()["errors"][0]["loc"] == ["query", "site"]
     response = registered.post(f"{API}/valves/v1/telemetry", json=_batch(T0, batch_id=f"b{char}"))
     assert response.status_code == 422
-    assert response.json()["detail"][0]["loc"] == ["body", "batch_id"]
+    assert response.json()["errors"][0]["loc"] == ["body", "batch_id"]
     response = registered.post(f"{API}/telemetry", json={"batches": [{"valve_id": "v1", **_batch(T0, batch_id=f"b{char}")}]})
     assert response.status_code == 422
-    assert response.json()["detail"][0]["loc"] == ["body", "batches", 0, "batch_id"]
+    assert response.json()["errors"][0]["loc"] == ["body", "batches", 0, "batch_id"]
     valve = registered.get(f"{API}/valves").json()["items"][0]
     assert (valve["label"], valve["site"], valve["samples"]) == (None, "north", 0)  # nothing changed
 
@@ -209,7 +210,7 @@ def test_control_characters_are_422_in_every_string(registered, char):
 def test_physics_outside_its_bounds_is_422(client, field, value):
     response = client.put(f"{API}/models/m1", json=model_body(**{field: value}))
     assert response.status_code == 422, response.text
-    error = response.json()["detail"][0]
+    error = response.json()["errors"][0]
     assert error["loc"] == ["body", field]
     assert error["msg"].startswith(f"{field}: Input should be") and error["msg"].endswith(f"was {value!r}")
     assert client.get(f"{API}/models/m1").status_code == 404
@@ -221,7 +222,7 @@ def test_physics_outside_its_bounds_is_422(client, field, value):
 def test_tuning_outside_its_bounds_is_422(client, field, value):
     response = client.put(f"{API}/models/m1", json=model_body(tuning={field: value}))
     assert response.status_code == 422, response.text
-    assert response.json()["detail"][0]["loc"] == ["body", "tuning", field]
+    assert response.json()["errors"][0]["loc"] == ["body", "tuning", field]
 
 
 def test_derived_tuning_may_be_null_and_a_bounded_tuning_is_accepted(client):
@@ -258,11 +259,11 @@ def test_batches_per_request_and_per_valve_are_capped(make_client, db):
     five = [{"valve_id": f"v{1 + k % 3}", **_batch(T0 + 10.0 * k)} for k in range(5)]
     response = client.post(f"{API}/telemetry", json={"batches": five})
     assert response.status_code == 413
-    assert response.json()["detail"][0]["msg"] == "batches has 5 entries; a request holds at most 4"
+    assert response.json()["detail"] == "batches has 5 entries; a request holds at most 4"
     three_of_one = [{"valve_id": "v1", **_batch(T0 + 10.0 * k)} for k in range(3)]
     response = client.post(f"{API}/telemetry", json={"batches": three_of_one})
     assert response.status_code == 413
-    assert response.json()["detail"][0]["loc"] == ["body", "batches", 2, "valve_id"]
+    assert response.json()["errors"][0]["loc"] == ["body", "batches", 2, "valve_id"]
     assert client.get(f"{API}/valves").json()["items"][0]["samples"] == 0
     response = client.post(f"{API}/telemetry", json={"batches": three_of_one[:2] + five[1:3]})
     assert response.status_code == 200, response.text
@@ -381,8 +382,10 @@ def test_a_repeated_json_key_is_422(registered):
     raw = b'{"model_id": "m1", "site": "a", "site": "b"}'
     response = registered.put(f"{API}/valves/v1", content=raw, headers=JSON)
     assert response.status_code == 422
-    assert response.json()["detail"] == [{"msg": "key 'site' appears more than once in one JSON object",
-                                          "type": "json_duplicate_key", "loc": ["body", "site"]}]
+    assert response.json() == {"detail": "key 'site' appears more than once in one JSON object",
+                               "type": "json_duplicate_key",
+                               "errors": [{"msg": "key 'site' appears more than once in one JSON object",
+                                           "type": "json_duplicate_key", "loc": ["body", "site"]}]}
     raw = orjson.dumps(model_body())[:-1] + b', "tuning": {"gap_s": 1.0, "gap_s": 3.0}}'
     assert registered.put(f"{API}/models/m1", content=raw, headers=JSON).status_code == 422
     raw = b'{"t": [1.0], "command_ma": [12.0], "position_deg": [45.0], "t": [2.0]}'
@@ -416,7 +419,7 @@ def test_identifiers_are_matched_whole(registered):
     assert response.status_code == 422
     response = registered.post(f"{API}/telemetry", json={"batches": [{"valve_id": "v1\n", **_batch(T0)}]})
     assert response.status_code == 422
-    assert response.json()["detail"][0]["loc"] == ["body", "batches", 0, "valve_id"]
+    assert response.json()["errors"][0]["loc"] == ["body", "batches", 0, "valve_id"]
     assert registered.get(f"{API}/valves").json()["total"] == 1
 
 
@@ -440,4 +443,4 @@ def test_echoed_bad_values_are_cut_short(registered):
 def test_models_outside_the_envelope_by_more_than_a_decade_are_422(client, physics, fragment):
     response = client.put(f"{API}/models/m1", json=physics)
     assert response.status_code == 422, response.text
-    assert fragment in response.json()["detail"][0]["msg"]
+    assert fragment in response.json()["detail"]

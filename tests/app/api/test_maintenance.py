@@ -102,7 +102,7 @@ def test_preventive_replacement_has_no_true_end(registered, samples):
 def test_bad_events_are_422_and_change_nothing(registered, body, status, loc):
     response = registered.post(f"{API}/valves/v1/events", json=body)
     assert response.status_code == status
-    assert response.json()["detail"][0]["loc"] == loc
+    assert response.json()["errors"][0]["loc"] == loc
     assert registered.get(f"{API}/valves/v1/events").json()["items"] == []
 
 
@@ -136,13 +136,13 @@ def test_events_out_of_order_or_before_telemetry_are_409(registered, samples):
     registered.post(f"{API}/valves/v1/telemetry", json=b.body())
     last_t = float(b.t[-1])
     before = _post(registered, "replaced", last_t - 1.0)
-    assert before.status_code == 409 and before.json()["detail"][0]["type"] == "event_before_telemetry"
+    assert before.status_code == 409 and before.json()["type"] == "event_before_telemetry"
     assert registered.get(f"{API}/valves/v1").json()["life"] == 1
     # an inspection may be recorded for a time already streamed: usage at that time
     inspected = _post(registered, "inspected", last_t - 1.0).json()
     assert inspected["usage_time_s"] == 0.0  # before the first snapshot of the life
     late = _post(registered, "inspected", last_t - 2.0)
-    assert late.status_code == 409 and late.json()["detail"][0]["type"] == "event_out_of_order"
+    assert late.status_code == 409 and late.json()["type"] == "event_out_of_order"
     assert [e["t"] for e in registered.get(f"{API}/valves/v1/events").json()["items"]] == [last_t - 1.0]
 
 

@@ -40,7 +40,7 @@ def test_worker_makes_the_surrogate_ready(client, db):
 def test_unknown_model_is_404(client):
     response = client.get(f"{API}/models/nope")
     assert response.status_code == 404
-    assert "'nope'" in response.json()["detail"][0]["msg"]
+    assert "'nope'" in response.json()["detail"]
 
 
 def test_moving_threshold_is_optional(client):
@@ -57,7 +57,7 @@ def test_moving_threshold_is_optional(client):
 def test_invalid_physics_is_422_naming_field_and_value(client, field, value):
     response = client.put(f"{API}/models/m1", json=model_body(**{field: value}))
     assert response.status_code == 422, response.text
-    error = response.json()["detail"][0]
+    error = response.json()["errors"][0]
     assert error["loc"] == ["body", field]
     assert field in error["msg"] and repr(value) in error["msg"]
     assert client.get(f"{API}/models/m1").status_code == 404
@@ -69,11 +69,11 @@ def test_missing_field_and_unknown_tuning_are_422(client):
     assert client.put(f"{API}/models/m1", json=body).status_code == 422
     response = client.put(f"{API}/models/m1", json=model_body(tuning={"gap_sec": 1.0}))
     assert response.status_code == 422
-    assert response.json()["detail"][0]["loc"] == ["body", "tuning", "gap_sec"]
+    assert response.json()["errors"][0]["loc"] == ["body", "tuning", "gap_sec"]
     response = client.put(f"{API}/models/m1", json=model_body(tuning={"gap_s": -1.0}))
     assert response.status_code == 422
-    assert response.json()["detail"][0]["loc"] == ["body", "tuning", "gap_s"]
-    assert "-1.0" in response.json()["detail"][0]["msg"]
+    assert response.json()["errors"][0]["loc"] == ["body", "tuning", "gap_s"]
+    assert "-1.0" in response.json()["detail"]
 
 
 def test_same_content_does_not_bump_version(client, db):

@@ -77,7 +77,7 @@ def test_currents_outside_0_to_24_ma_stay_422(registered, samples, value):
     body["command_ma"][3] = value
     response = registered.post(f"{API}/valves/v1/telemetry", json=body)
     assert response.status_code == 422
-    assert response.json()["detail"][0]["loc"] == ["body", "command_ma", 3]
+    assert response.json()["errors"][0]["loc"] == ["body", "command_ma", 3]
     assert registered.get(f"{API}/valves/v1").json()["batches"] == 0
 
 
@@ -148,5 +148,5 @@ def test_stale_telemetry_by_the_servers_receive_time_and_the_models_rules(client
 def test_bad_rules_are_422_naming_the_field(client, rules, field):
     response = client.put(f"{API}/models/m1", json={**model_body(), "ne107": rules})
     assert response.status_code == 422
-    assert response.json()["detail"][0]["loc"] == ["body", "ne107", field]
+    assert response.json()["errors"][0]["loc"] == ["body", "ne107", field]
     assert client.get(f"{API}/models/m1").status_code == 404

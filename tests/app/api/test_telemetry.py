@@ -156,7 +156,7 @@ def test_bad_batch_is_rejected_and_changes_nothing(registered, samples, name, mu
     response = registered.post(f"{API}/valves/v1/telemetry", content=content,
                                headers={"content-type": "application/json"})
     assert response.status_code == status, response.text
-    error = response.json()["detail"][0]
+    error = response.json()["errors"][0]
     assert error["loc"] == loc
     assert fragment in error["msg"], error["msg"]
     assert _state(registered) == before
@@ -168,7 +168,7 @@ def test_bad_batch_is_rejected_and_changes_nothing(registered, samples, name, mu
 def test_error_messages_carry_the_bad_value(registered, samples):
     body = samples.slice(0, 50).body()
     body["command_ma"][7] = 25.5
-    msg = registered.post(f"{API}/valves/v1/telemetry", json=body).json()["detail"][0]["msg"]
+    msg = registered.post(f"{API}/valves/v1/telemetry", json=body).json()["detail"]
     assert msg == "command_ma[7] = 25.5 mA is outside 0..24 mA (not a reading of a 4-20 mA loop, even a faulty one)"
 
 
@@ -179,7 +179,7 @@ def test_older_batch_is_409_and_changes_nothing(registered, samples, overlap):
     start = 0 if overlap == 0 else 100 - overlap
     response = registered.post(f"{API}/valves/v1/telemetry", json=samples.slice(start, start + 100).body())
     assert response.status_code == 409
-    error = response.json()["detail"][0]
+    error = response.json()["errors"][0]
     assert error["loc"] == ["body", "t", 0] and "not after the last accepted sample" in error["msg"]
     assert _state(registered) == before
 
@@ -207,8 +207,8 @@ def test_batch_ids_are_per_valve(registered, samples):
 def test_unknown_valve_is_404(client, samples):
     response = client.post(f"{API}/valves/ghost/telemetry", json=samples.slice(0, 10).body())
     assert response.status_code == 404
-    assert response.json()["detail"][0]["loc"] == ["path", "valve_id"]
-    assert "'ghost'" in response.json()["detail"][0]["msg"]
+    assert response.json()["errors"][0]["loc"] == ["path", "valve_id"]
+    assert "'ghost'" in response.json()["detail"]
 
 
 def test_too_many_samples_is_413(make_client, samples):
@@ -217,7 +217,7 @@ def test_too_many_samples_is_413(make_client, samples):
     client.put(f"{API}/valves/v1", json={"model_id": "m1"})
     response = client.post(f"{API}/valves/v1/telemetry", json=samples.slice(0, 51).body())
     assert response.status_code == 413
-    assert "51 samples" in response.json()["detail"][0]["msg"]
+    assert "51 samples" in response.json()["detail"]
     assert client.post(f"{API}/valves/v1/telemetry", json=samples.slice(0, 50).body()).status_code == 200
 
 
@@ -227,7 +227,7 @@ def test_default_batch_limit_is_100000(registered):
     body = {"t": t, "command_ma": [12.0] * n, "position_deg": [45.0] * n}
     response = registered.post(f"{API}/valves/v1/telemetry", json=body)
     assert response.status_code == 413
-    assert "at most 100000" in response.json()["detail"][0]["msg"]
+    assert "at most 100000" in response.json()["detail"]
 
 
 def test_body_limit_is_413(make_client, samples):
@@ -286,7 +286,7 @@ def test_one_bad_batch_rejects_the_whole_fleet_request(fleet, samples, bad, stat
     bad(body)
     response = fleet.post(f"{API}/telemetry", json=body)
     assert response.status_code == status, response.text
-    assert response.json()["detail"][0]["loc"] == loc
+    assert response.json()["errors"][0]["loc"] == loc
     for vid in ("v1", "v2"):
         assert _state(fleet, vid) == (0, 0, None)
 
@@ -313,7 +313,7 @@ def test_fleet_request_against_stored_state(fleet, samples):
 def test_fleet_body_shape_errors(fleet, body, loc):
     response = fleet.post(f"{API}/telemetry", json=body)
     assert response.status_code == 422
-    assert response.json()["detail"][0]["loc"] == loc
+    assert response.json()["errors"][0]["loc"] == loc
 
 
 # -- the documents the ingestion routes encode themselves ------------------------------------------

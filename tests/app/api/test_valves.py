@@ -24,7 +24,7 @@ def test_register_and_update_valve(client):
 def test_valve_on_unknown_model_is_422(client):
     response = client.put(f"{API}/valves/v1", json={"model_id": "nope"})
     assert response.status_code == 422
-    assert response.json()["detail"][0]["loc"] == ["body", "model_id"]
+    assert response.json()["errors"][0]["loc"] == ["body", "model_id"]
     assert client.get(f"{API}/valves").json()["total"] == 0
 
 
@@ -36,7 +36,7 @@ def test_bad_ids_are_422(client, path):
 
 def test_prognosis_before_and_after_data(registered, samples):
     response = registered.get(f"{API}/valves/v1/prognosis")
-    assert response.status_code == 404 and response.json()["detail"][0]["type"] == "no_prognosis"
+    assert response.status_code == 404 and response.json()["type"] == "no_prognosis"
     assert registered.get(f"{API}/valves/ghost/prognosis").status_code == 404
     posted = registered.post(f"{API}/valves/v1/telemetry", json=samples.slice(0, 200).body()).json()
     assert registered.get(f"{API}/valves/v1/prognosis").json() == posted["prognosis"]
@@ -179,8 +179,9 @@ def test_get_one_valve(fleet):
         assert response.json() == listed[valve_id]
     missing = fleet.get(f"{API}/valves/ghost")
     assert missing.status_code == 404
-    assert missing.json()["detail"][0] == {"msg": "valve 'ghost' is not registered", "type": "not_found",
-                                           "loc": ["path", "valve_id"]}
+    assert missing.json() == {"detail": "valve 'ghost' is not registered", "type": "not_found",
+                              "errors": [{"msg": "valve 'ghost' is not registered", "type": "not_found",
+                                          "loc": ["path", "valve_id"]}]}
 
 
 def test_a_valve_that_has_not_moved_has_no_capped_rul(registered, samples):
@@ -216,4 +217,4 @@ def test_due_by_calendar_days(registered, samples):
     both = registered.get(f"{API}/maintenance/due", params={"horizon_days": p10_days * 1.01, "horizon_s": 1.0})
     assert both.json()["items"] == []  # both horizons must hold
     missing = registered.get(f"{API}/maintenance/due")
-    assert missing.status_code == 422 and missing.json()["detail"][0]["loc"] == ["query", "horizon_s"]
+    assert missing.status_code == 422 and missing.json()["errors"][0]["loc"] == ["query", "horizon_s"]

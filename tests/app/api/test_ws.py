@@ -274,7 +274,7 @@ def _refusal(url, **kwargs):
     with pytest.raises(InvalidStatus) as refused:
         connect(url, open_timeout=5, **kwargs)
     response = refused.value.response
-    return response.status_code, json.loads(response.body)["detail"][0]["msg"], response.headers
+    return response.status_code, json.loads(response.body)["detail"], response.headers
 
 
 def test_a_bearer_header_opens_the_stream_without_a_key_in_the_url(fleet):

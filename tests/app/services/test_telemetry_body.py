@@ -63,7 +63,7 @@ def _outcome(fn):
     try:
         batches = fn()
     except ServiceError as exc:
-        return ("error", type(exc).__name__, exc.detail())
+        return ("error", type(exc).__name__, exc.items())
     return ("ok", [(b.valve_id, b.batch_id, b.loc, b.t_s.tolist(), b.command_ma.tolist(), b.position_deg.tolist())
                    for b in batches])
 
