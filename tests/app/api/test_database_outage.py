@@ -49,8 +49,9 @@ def _assert_unavailable(answer) -> None:
     """A 503 as the API documents it: Retry-After and a JSON detail naming the cause."""
     assert answer.status == 503, answer
     assert answer.retry_after == str(RETRY_AFTER_S)
-    (item,) = answer.body["detail"]
-    assert item["type"] == "database_unavailable" and "nothing was stored" in item["msg"], item
+    body = answer.body
+    assert body["type"] == "database_unavailable" and "nothing was stored" in body["detail"], body
+    assert "errors" not in body, body
 
 
 class Reader(threading.Thread):
