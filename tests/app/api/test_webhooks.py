@@ -80,7 +80,7 @@ BAD_SECRETS = [
 def test_a_bad_secret_is_a_422_that_never_repeats_it(client, secret, msg):
     response = client.put(f"{API}/webhooks/ops", json=HOOK | {"secret": secret})
     assert response.status_code == 422
-    assert response.json()["detail"] == [{"loc": ["body", "secret"], "msg": msg, "type": "invalid_secret"}]
+    assert response.json()["errors"] == [{"loc": ["body", "secret"], "msg": msg, "type": "invalid_secret"}]
     assert secret[len("whsec_"):] not in response.text
     assert client.get(f"{API}/webhooks/ops").status_code == 404  # nothing stored
 
@@ -101,7 +101,7 @@ BAD_URLS = [
 def test_a_bad_url_is_a_422_naming_it(client, url, msg, type_):
     response = client.put(f"{API}/webhooks/ops", json=HOOK | {"url": url})
     assert response.status_code == 422
-    assert response.json()["detail"] == [{"loc": ["body", "url"], "msg": msg, "type": type_}]
+    assert response.json()["errors"] == [{"loc": ["body", "url"], "msg": msg, "type": type_}]
     assert client.get(f"{API}/webhooks/ops").status_code == 404
 
 
@@ -111,7 +111,7 @@ def test_hosts_are_limited_by_the_allow_list(make_client):
         assert client.put(f"{API}/webhooks/ops", json=HOOK | {"url": url}).status_code in (200, 201), url
     refused = client.put(f"{API}/webhooks/ops", json=HOOK | {"url": "https://evil.example.net/x"})
     assert refused.status_code == 422
-    assert refused.json()["detail"] == [{
+    assert refused.json()["errors"] == [{
         "loc": ["body", "url"], "type": "host_not_allowed",
         "msg": "url: host 'evil.example.net' is not in VALVE_HEALTH_WEBHOOK_HOSTS (hooks.example.com, 127.0.0.1, ::1)"}]
     assert client.get(f"{API}/webhooks/ops").json()["url"] == "http://[::1]:9/x"  # the refused PUT changed nothing
@@ -134,7 +134,7 @@ def test_the_allow_list_setting_refuses_urls_for_hosts():
 def test_unknown_event_types_are_a_422(client, events, loc, fragment):
     response = client.put(f"{API}/webhooks/ops", json=HOOK | {"events": events})
     assert response.status_code == 422
-    [item] = response.json()["detail"]
+    [item] = response.json()["errors"]
     assert item["loc"] == loc and item["msg"].startswith(fragment), item
     assert client.get(f"{API}/webhooks/ops").status_code == 404
 
