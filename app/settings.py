@@ -158,6 +158,9 @@ class Settings(BaseSettings):
     webhook_lease_s: float = Field(120.0, gt=0, le=86400)
     webhook_poll_s: float = Field(1.0, gt=0, le=3600)
     webhook_concurrency: int = Field(4, ge=1, le=64)
+    # delivered and dead deliveries last tried longer ago than this are deleted (every
+    # prune_interval_s), so the outbox does not grow for ever
+    webhook_keep_days: float = Field(30.0, gt=0)
 
     @field_validator("webhook_hosts")
     @classmethod

@@ -128,3 +128,15 @@ def record_attempt(session: Session, delivery_id: int, *, worker_id: str, attemp
                WebhookDelivery.claimed_by == worker_id, WebhookDelivery.attempts == attempts)
         .values(**values))
     return result.rowcount == 1
+
+
+def get_delivery(session: Session, webhook_id: str, delivery_id: int) -> WebhookDelivery | None:
+    delivery = session.get(WebhookDelivery, delivery_id, with_for_update=True)
+    return delivery if delivery is not None and delivery.webhook_id == webhook_id else None
+
+
+def delete_finished(session: Session, *, before: datetime, limit: int) -> int:
+    """Delete up to ``limit`` delivered or dead deliveries last tried before ``before``."""
+    ids = select(WebhookDelivery.id).where(WebhookDelivery.state.in_(("delivered", "dead")),
+                                           WebhookDelivery.last_attempt_at < before).limit(limit)
+    return session.execute(delete(WebhookDelivery).where(WebhookDelivery.id.in_(ids.scalar_subquery()))).rowcount

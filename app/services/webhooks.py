@@ -133,6 +133,22 @@ def delete_webhook(db: Database, *, webhook_id: str) -> None:
             raise NotFound(f"webhook {webhook_id!r} is not registered", loc=("path", "webhook_id"))
 
 
+def retry_delivery(db: Database, *, webhook_id: str, delivery_id: int) -> dict[str, Any]:
+    """Send a dead (or delivered) delivery again from its first try: same webhook-id and body, the
+    try count from 0, due now -> its view. A pending one is 409 (it is still being tried)."""
+    with db.write() as session:
+        delivery = webhooks_repo.get_delivery(session, webhook_id, delivery_id)
+        if delivery is None:
+            raise NotFound(f"webhook {webhook_id!r} has no delivery {delivery_id}", loc=("path", "delivery_id"))
+        if delivery.state == "pending":
+            raise Conflict(f"delivery {delivery_id} is pending ({delivery.attempts} tries so far); the worker "
+                           "tries it again by itself", loc=("path", "delivery_id"), type_="delivery_pending")
+        delivery.state, delivery.attempts, delivery.next_attempt_at = "pending", 0, utcnow()
+        delivery.claimed_by = delivery.delivered_at = None
+        session.flush()
+        return _delivery_view(delivery)
+
+
 def new_message_id() -> str:
     """A webhook-id: ``msg_`` and 32 hex digits (no '.', which the signed content delimits with)."""
     return f"msg_{uuid.uuid4().hex}"

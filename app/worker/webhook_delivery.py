@@ -48,13 +48,16 @@ class DeliveryPolicy:
     poll_s: float
     concurrency: int
     hosts: tuple[str, ...] = ()  # empty: any host
+    keep_days: float = 30.0  # finished deliveries last tried longer ago are deleted
+    prune_interval_s: float = 3600.0
 
     @classmethod
     def from_settings(cls, settings: Settings) -> "DeliveryPolicy":
         return cls(max_attempts=settings.webhook_max_attempts, backoff_base_s=settings.webhook_backoff_base_s,
                    backoff_cap_s=settings.webhook_backoff_cap_s, timeout_s=settings.webhook_timeout_s,
                    lease_s=settings.webhook_lease_s, poll_s=settings.webhook_poll_s,
-                   concurrency=settings.webhook_concurrency, hosts=settings.webhook_host_list)
+                   concurrency=settings.webhook_concurrency, hosts=settings.webhook_host_list,
+                   keep_days=settings.webhook_keep_days, prune_interval_s=settings.prune_interval_s)
 
     def backoff_s(self, attempts: int, rng: random.Random) -> float:
         """The wait after failed try ``attempts`` (1-based): min(cap, base 2^(n-1)), less up to 20%."""
@@ -167,6 +170,21 @@ def run_once(db: Database, policy: DeliveryPolicy, *, client: httpx.Client, work
     return len(claimed)
 
 
+PRUNE_BATCH = 10_000  # finished deliveries deleted per transaction
+
+
+def prune_finished(db: Database, policy: DeliveryPolicy, *, now: datetime | None = None) -> int:
+    """Delete delivered and dead deliveries last tried more than ``keep_days`` ago -> how many."""
+    before = (now or utcnow()) - timedelta(days=policy.keep_days)
+    deleted = 0
+    while True:
+        with db.write() as session:
+            n = webhooks_repo.delete_finished(session, before=before, limit=PRUNE_BATCH)
+        deleted += n
+        if n < PRUNE_BATCH:
+            return deleted
+
+
 def make_client(policy: DeliveryPolicy) -> httpx.Client:
     """Redirects are not followed (the specification counts a 3xx as a failure)."""
     return httpx.Client(timeout=httpx.Timeout(policy.timeout_s), follow_redirects=False,
@@ -178,8 +196,14 @@ def run_forever(db: Database, policy: DeliveryPolicy, *, stop: threading.Event, 
     """Deliver until ``stop`` is set: passes back to back while rows are due, else every ``poll_s``."""
     with make_client(policy) as client, ThreadPoolExecutor(policy.concurrency,
                                                            thread_name_prefix="webhook") as executor:
+        next_prune = time.monotonic()
         while not stop.is_set():
             try:
+                if time.monotonic() >= next_prune:
+                    next_prune = time.monotonic() + policy.prune_interval_s
+                    if pruned := prune_finished(db, policy):
+                        log.info("deleted %d finished webhook deliveries older than %g days", pruned,
+                                 policy.keep_days)
                 claimed = run_once(db, policy, client=client, worker_id=worker_id, executor=executor)
             except Exception:  # a database hiccup: the claims run out and the rows are tried again
                 log.exception("webhook delivery pass failed")

@@ -10,8 +10,8 @@ from fastapi import APIRouter, Path, Response, status
 from app.api.deps import AdminAccess, DbDep, SettingsDep
 from app.api.openapi import error_responses
 from app.api.strict_json_route import StrictJSONRoute
-from app.schemas.identifiers import ID_PATTERN
-from app.schemas.webhook import WebhookDetail, WebhookIn, WebhookPage
+from app.schemas.identifiers import ID_PATTERN, MAX_OFFSET
+from app.schemas.webhook import DeliveryOut, WebhookDetail, WebhookIn, WebhookPage
 from app.services import webhooks as service
 
 router = APIRouter(prefix="/webhooks", tags=["webhooks"], route_class=StrictJSONRoute)
@@ -50,3 +50,12 @@ def delete_webhook(webhook_id: WebhookId, _: AdminAccess, db: DbDep) -> Response
     """Remove the webhook and its deliveries (pending ones are not sent)."""
     service.delete_webhook(db, webhook_id=webhook_id)
     return Response(status_code=status.HTTP_204_NO_CONTENT)
+
+
+@router.post("/{webhook_id}/deliveries/{delivery_id}/retry", response_model=DeliveryOut,
+             responses={**error_responses(404, what={404: "the webhook or the delivery does not exist"}),
+                        **error_responses(409, what={409: "the delivery is still pending"})})
+def retry_delivery(webhook_id: WebhookId, delivery_id: Annotated[int, Path(ge=1, le=MAX_OFFSET)], _: AdminAccess,
+                   db: DbDep) -> dict:
+    """Send a dead (or delivered) delivery again, from its first try, with the same webhook-id."""
+    return service.retry_delivery(db, webhook_id=webhook_id, delivery_id=delivery_id)

@@ -138,6 +138,40 @@ def test_a_delivery_is_dead_after_the_last_try_and_shows_as_a_dead_letter(client
                                                                               "dead": 1}
 
 
+def test_a_dead_letter_can_be_sent_again_with_the_same_id(client, db):
+    policy = replace(POLICY, max_attempts=2)
+    with receiver([503, 503, 200]) as hook:
+        _register(client, hook.url)
+        _register(client, hook.url, "other", events=("alarm.cleared",))
+        _enqueue(db)
+        with delivering(db, policy):
+            dead = _wait_state(client, "dead")["dead_letters"][0]
+            retry = f"{API}/webhooks/ops/deliveries/{dead['id']}/retry"
+            assert client.post(f"{API}/webhooks/other/deliveries/{dead['id']}/retry").status_code == 404
+            assert client.post(f"{API}/webhooks/ops/deliveries/999999/retry").status_code == 404
+            again = client.post(retry)
+            assert again.status_code == 200, again.text
+            assert (again.json()["state"], again.json()["attempts"], again.json()["message_id"]) == (
+                "pending", 0, dead["message_id"])
+            view = _wait_state(client, "delivered")
+            assert client.post(retry).status_code == 200  # a delivered one may be sent again too
+            hook.wait_for(4)
+            _wait_state(client, "delivered")
+    assert [r.status for r in hook.received] == [503, 503, 200, 200]
+    assert {r.headers["webhook-id"] for r in hook.received} == {dead["message_id"]}
+    assert all(r.verified for r in hook.received)
+    assert view["recent"][0]["attempts"] == 1 and view["dead_letters"] == []
+
+
+def test_a_pending_delivery_is_not_retried_by_hand(client, db):
+    _register(client, "https://hooks.example.com/x")
+    _enqueue(db)
+    [pending] = client.get(f"{API}/webhooks/ops").json()["recent"]
+    response = client.post(f"{API}/webhooks/ops/deliveries/{pending['id']}/retry")
+    assert response.status_code == 409
+    assert response.json()["detail"][0]["type"] == "delivery_pending"
+
+
 def test_gone_stops_at_once_and_retry_after_is_honoured(client, db):
     with receiver([410]) as gone, receiver([429, 200], headers={"Retry-After": "1"}) as busy:
         _register(client, gone.url, "gone")
@@ -219,3 +253,28 @@ def test_a_worker_killed_mid_request_leaves_the_delivery_to_the_next(client, db,
     # the second try came once the dead worker's claim (10 s) had run out, not before
     assert hook.received[1].at - hook.received[0].at >= 10 - 1
     assert (view["recent"][0]["state"], view["recent"][0]["attempts"]) == ("delivered", 2), second.log_tail()
+
+
+def test_finished_deliveries_are_deleted_after_the_keep_period(client, db):
+    from datetime import timedelta
+
+    from sqlalchemy import select, update
+
+    from app.models import WebhookDelivery
+    from app.models.types import utcnow
+    from app.worker.webhook_delivery import prune_finished
+
+    _register(client, "https://hooks.example.com/x")
+    for k in range(4):
+        _enqueue(db, data={"alarm_id": k})
+    old, recent = utcnow() - timedelta(days=31), utcnow() - timedelta(days=29)
+    with db.write() as session:
+        ids = list(session.scalars(select(WebhookDelivery.id).order_by(WebhookDelivery.id)))
+        for delivery_id, state, last in zip(ids, ("delivered", "dead", "delivered", "pending"),
+                                            (old, old, recent, old)):
+            session.execute(update(WebhookDelivery).where(WebhookDelivery.id == delivery_id)
+                            .values(state=state, last_attempt_at=last))
+    assert prune_finished(db, replace(POLICY, keep_days=30)) == 2
+    with db.read() as session:
+        left = session.execute(select(WebhookDelivery.id, WebhookDelivery.state).order_by(WebhookDelivery.id)).all()
+    assert [tuple(r) for r in left] == [(ids[2], "delivered"), (ids[3], "pending")]  # never a pending one
