@@ -169,7 +169,11 @@ def test_a_pending_delivery_is_not_retried_by_hand(client, db):
     [pending] = client.get(f"{API}/webhooks/ops").json()["recent"]
     response = client.post(f"{API}/webhooks/ops/deliveries/{pending['id']}/retry")
     assert response.status_code == 409
-    assert response.json()["detail"][0]["type"] == "delivery_pending"
+    body = response.json()
+    assert body["type"] == "delivery_pending"
+    assert body["detail"] == (f"delivery {pending['id']} is pending (0 tries so far); the worker tries it "
+                              "again by itself")
+    assert client.get(f"{API}/webhooks/ops").json()["recent"] == [pending]  # nothing changed
 
 
 def test_gone_stops_at_once_and_retry_after_is_honoured(client, db):
