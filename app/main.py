@@ -14,7 +14,7 @@ from app.api import errors, openapi
 from app.api.auth import FailedKeyLimiter
 from app.api.blocking import IngestAdmission, make_executor, make_prognostics_executor
 from app.api.request_guard import RequestGuard
-from app.api.routes import dashboard_data, health, maintenance, models, scorecard, telemetry, valves, ws
+from app.api.routes import alarms, dashboard_data, health, maintenance, models, scorecard, telemetry, valves, ws
 from app.api.routes import webhooks as webhook_routes
 from app.dashboard import install as install_dashboard
 from app.db.checkpointer import WalCheckpointer
@@ -89,7 +89,7 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
     openapi.install(app)
     app.include_router(health.router)
     for router in (models.router, valves.router, telemetry.router, maintenance.router, scorecard.router,
-                   dashboard_data.router, ws.router):
+                   dashboard_data.router, ws.router, alarms.router):
         app.include_router(router, prefix=API_PREFIX)
     app.include_router(webhook_routes.router, prefix=API_PREFIX)
     install_dashboard(app)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import ipaddress
 import re
 from collections.abc import Mapping
@@ -25,37 +26,71 @@ class UnsafeSettingsError(RuntimeError):
     """The settings would expose the service unsafely (e.g. an open API on a public address)."""
 
 
-def parse_api_keys(spec: str, *, min_length: int = MIN_API_KEY_LENGTH) -> dict[str, str]:
-    """``"key:role,key:role"`` -> {key: role}; the message names the bad entry (never the key)."""
-    keys: dict[str, str] = {}
+MAX_KEY_NAME_LENGTH = 64
+
+
+def _key_entries(spec: str, min_length: int) -> list[tuple[str, str, str | None]]:
+    """``"key:role[:name],..."`` -> [(key, role, name or None)]; the message of an error names
+    the bad entry by its position and role, never the key."""
+    entries: list[tuple[str, str, str | None]] = []
     for position, raw in enumerate(spec.split(",")):
         entry = raw.strip()
         if not entry:
             continue
         key, sep, role = entry.rpartition(":")
+        name: str | None = None
+        if sep and role.strip() not in ROLES:  # key:role:name
+            head, sep2, named_role = key.rpartition(":")
+            if sep2 and head.strip() and named_role.strip() in ROLES:
+                key, role, name = head, named_role, role.strip()
+                if not name or len(name) > MAX_KEY_NAME_LENGTH or not name.isprintable():
+                    raise ValueError(f"API key entry {position} (role {role.strip()!r}) has a name that is "
+                                     f"empty, longer than {MAX_KEY_NAME_LENGTH} characters or not printable")
         key, role = key.strip(), role.strip()
+        # a role is echoed only when too short to be a key (entries written the wrong way round)
+        shown = repr(role) if len(role) < min_length else f"of {len(role)} characters"
         if not sep or not key:
-            raise ValueError(f"API key entry {position} must look like 'key:role' (it has no "
+            raise ValueError(f"API key entry {position} must look like 'key:role' or 'key:role:name' (it has no "
                              f"{'role' if not sep else 'key'})")
         if len(key) < min_length:
-            raise ValueError(f"API key entry {position} (role {role!r}) is {len(key)} characters long; "
+            raise ValueError(f"API key entry {position} (role {shown}) is {len(key)} characters long; "
                              f"keys must have at least {min_length}")
         if any(c.isspace() or not c.isprintable() for c in key):
-            raise ValueError(f"API key entry {position} (role {role!r}) holds a space or control character")
+            raise ValueError(f"API key entry {position} (role {shown}) holds a space or control character")
         if role not in ROLES:
             raise ValueError(
-                f"API key entry {position} has role {role!r}; roles are {', '.join(ROLES)}"
+                f"API key entry {position} has role {shown}; roles are {', '.join(ROLES)}"
             )
-        if key in keys and keys[key] != role:
-            raise ValueError(f"API key entry {position} repeats a key with a different role {role!r}")
-        keys[key] = role
-    return keys
+        for other_key, other_role, other_name in entries:
+            if other_key == key and other_role != role:
+                raise ValueError(f"API key entry {position} repeats a key with a different role {role!r}")
+            if other_key == key and other_name != name:
+                raise ValueError(f"API key entry {position} (role {role!r}) repeats a key with another name")
+        entries.append((key, role, name))
+    return entries
+
+
+def parse_api_keys(spec: str, *, min_length: int = MIN_API_KEY_LENGTH) -> dict[str, str]:
+    """``"key:role,key:role:name"`` -> {key: role}; the message names the bad entry (never the key)."""
+    return {key: role for key, role, _ in _key_entries(spec, min_length)}
+
+
+def key_label(key: str, role: str) -> str:
+    """How a key without a name is shown: its role and a short fingerprint (never the key)."""
+    return f"{role} key {hashlib.sha256(key.encode()).hexdigest()[:6]}"
 
 
 @lru_cache(maxsize=8)
 def key_table(spec: str) -> Mapping[str, str]:
     """The parsed (read-only) key table of an ``api_keys`` spec, parsed once per spec."""
     return MappingProxyType(parse_api_keys(spec))
+
+
+@lru_cache(maxsize=8)
+def key_names(spec: str) -> Mapping[str, str]:
+    """{key: the name acknowledgements record}: the entry's name, else ``key_label``."""
+    return MappingProxyType({key: name or key_label(key, role)
+                             for key, role, name in _key_entries(spec, MIN_API_KEY_LENGTH)})
 
 
 def is_loopback(host: str) -> bool:
@@ -73,7 +108,8 @@ class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="VALVE_HEALTH_", extra="ignore", frozen=True)
 
     database_url: str = DEFAULT_DATABASE_URL
-    # "key:role,key:role"; roles admin (everything), ingest (POST telemetry), read (GET endpoints)
+    # "key:role,key:role:name"; roles admin (everything), ingest (POST telemetry), read (GET
+    # endpoints); the name (else the role and a fingerprint) is who acknowledges alarms
     api_keys: str = ""
     host: str = "127.0.0.1"
     port: int = Field(8000, ge=1, le=65535)
@@ -200,6 +236,10 @@ class Settings(BaseSettings):
     @property
     def api_key_roles(self) -> Mapping[str, str]:
         return key_table(self.api_keys)
+
+    @property
+    def api_key_names(self) -> Mapping[str, str]:
+        return key_names(self.api_keys)
 
     @property
     def auth_enabled(self) -> bool:

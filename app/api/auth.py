@@ -21,23 +21,33 @@ ALLOWED = {"read": ("read", "admin"), "ingest": ("ingest", "admin"), "admin": ("
 BEARER_HINT = "send Authorization: Bearer KEY"
 
 
+OPEN_API_NAME = "open API"  # who acts on an API without keys (loopback only)
+
+
 @dataclass(frozen=True)
 class Principal:
     role: str
     authenticated: bool
+    name: str = OPEN_API_NAME  # the key's name (app.settings.key_names), never the key
 
 
-def role_for(settings: Settings, key: str | None) -> str | None:
-    """The role of ``key`` in the settings' key table; None for a missing or unknown key."""
-    role = None
+def identify(settings: Settings, key: str | None) -> tuple[str, str] | None:
+    """(role, name) of ``key`` in the settings' key table; None for a missing or unknown key."""
+    found = None
     if not key:
-        return role
+        return found
     encoded = key.encode()
     for candidate, candidate_role in settings.api_key_roles.items():
         # compare every key: no early exit on a match
         if secrets.compare_digest(candidate.encode(), encoded):
-            role = candidate_role
-    return role
+            found = (candidate_role, settings.api_key_names[candidate])
+    return found
+
+
+def role_for(settings: Settings, key: str | None) -> str | None:
+    """The role of ``key`` in the settings' key table; None for a missing or unknown key."""
+    found = identify(settings, key)
+    return None if found is None else found[0]
 
 
 def may(role: str | None, kind: str) -> bool:
@@ -52,11 +62,11 @@ def authenticate(settings: Settings, key: str | None, *, hint: str = BEARER_HINT
     if not key:
         raise HTTPException(status.HTTP_401_UNAUTHORIZED, f"missing API key: {hint}",
                             headers={"WWW-Authenticate": "Bearer"})
-    role = role_for(settings, key)
-    if role is None:
+    found = identify(settings, key)
+    if found is None:
         raise HTTPException(status.HTTP_401_UNAUTHORIZED, "unknown API key",
                             headers={"WWW-Authenticate": "Bearer"})
-    return Principal(role=role, authenticated=True)
+    return Principal(role=found[0], authenticated=True, name=found[1])
 
 
 def authorize(settings: Settings, key: str | None, kind: str, *, hint: str = BEARER_HINT) -> Principal:

@@ -1,4 +1,4 @@
-"""In-process fan-out of prognosis events to WebSocket subscribers, each with a bounded queue.
+"""In-process fan-out of prognosis and alarm events to WebSocket subscribers, each with a bounded queue.
 
 The hub never waits for a client: a subscriber whose queue is full is dropped (its socket is
 closed by its handler), so a slow or stuck browser cannot hold up the others or ingestion.
@@ -12,7 +12,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 from app.db.engine import Database
-from app.events.protocol import PrognosisEvent
+from app.events.protocol import LiveEvent
 
 log = logging.getLogger("valve_health.events")
 
@@ -31,7 +31,7 @@ class Subscription:
     # why the server ends the stream: RFC 6455 code and reason
     close: tuple[int, str] = (1013, "client too slow")
 
-    def matches(self, event: PrognosisEvent) -> bool:
+    def matches(self, event: LiveEvent) -> bool:
         return ((self.valve_id is None or event.valve_id == self.valve_id)
                 and (self.site is None or event.site == self.site))
 
@@ -89,9 +89,9 @@ class EventHub:
             if self._per_owner[sub.owner] <= 0:
                 del self._per_owner[sub.owner]
 
-    def dispatch(self, event: PrognosisEvent) -> None:
+    def dispatch(self, event: LiveEvent) -> None:
         """Queue ``event`` for every matching subscriber; drop those that are full."""
-        if event.prognosis is None:
+        if not event.deliverable:
             return
         message: str | None = None
         for sub in list(self._subscriptions):

@@ -1,4 +1,5 @@
-"""The ingestion hook: announce each accepted batch's prognosis from inside its transaction."""
+"""The hooks that announce live events from inside their transaction: each accepted batch's
+prognosis (ingestion) and each alarm transition (app/services/alarms.py)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ from typing import Any
 
 from sqlalchemy.orm import Session
 
-from app.events.protocol import PrognosisEvent
+from app.events.protocol import AlarmEvent, PrognosisEvent
 from app.repositories import events as events_repo
 
 
@@ -27,3 +28,10 @@ def publish_prognoses(session: Session, results: Sequence[Mapping[str, Any]],
         for r in results if not r["duplicate"]
     ]
     events_repo.notify(session, payloads)
+
+
+def publish_alarm(session: Session, *, kind: str, alarm: Mapping[str, Any]) -> None:
+    """Announce an alarm transition from inside its transaction: NOTIFY on PostgreSQL (delivered
+    on commit); on SQLite the transition's history row is the outbox each process polls."""
+    if session.get_bind().dialect.name == "postgresql":
+        events_repo.notify(session, [AlarmEvent(kind=kind, alarm=dict(alarm)).notify_payload()])

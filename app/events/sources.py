@@ -9,7 +9,8 @@ import logging
 from typing import Protocol
 
 from app.db.engine import Database
-from app.events.protocol import PrognosisEvent
+from app.events.protocol import AlarmEvent, LiveEvent, PrognosisEvent, event_from_notify_payload
+from app.repositories import alarms as alarms_repo
 from app.repositories import events as events_repo
 
 log = logging.getLogger("valve_health.events")
@@ -23,7 +24,7 @@ class Dispatcher(Protocol):
     @property
     def subscribers(self) -> int: ...
 
-    def dispatch(self, event: PrognosisEvent) -> None: ...
+    def dispatch(self, event: LiveEvent) -> None: ...
 
 
 class Source(Protocol):
@@ -38,7 +39,7 @@ async def start_source(db: Database, hub: Dispatcher) -> Source:
 
 
 class SQLitePoller:
-    """Reads snapshots with an id above its cursor every ``poll_s``.
+    """Reads snapshots, and alarm transitions, with an id above its cursors every ``poll_s``.
 
     SQLite serializes writers (BEGIN IMMEDIATE), so snapshot ids grow in commit order and the
     cursor misses nothing; the rows are history anyway, so there is nothing to prune. While no
@@ -49,10 +50,12 @@ class SQLitePoller:
         self.db, self.hub = db, hub
         self.poll_s = poll_s or POLL_S
         self._cursor = 0
+        self._alarm_cursor = 0
         self._task: asyncio.Task | None = None
 
     async def start(self) -> None:
         self._cursor = await asyncio.to_thread(self._last_id)
+        self._alarm_cursor = await asyncio.to_thread(self._last_alarm_id)
         self._task = asyncio.create_task(self._run(), name="valve-health-sqlite-events")
 
     async def stop(self) -> None:
@@ -64,6 +67,14 @@ class SQLitePoller:
         with self.db.read() as session:
             return events_repo.last_snapshot_id(session)
 
+    def _last_alarm_id(self) -> int:
+        with self.db.read() as session:
+            return alarms_repo.last_transition_id(session)
+
+    def _fetch_alarms(self, cursor: int) -> list[tuple[int, str, dict]]:
+        with self.db.read() as session:
+            return alarms_repo.transitions_after(session, cursor, limit=POLL_BATCH)
+
     def _fetch(self, cursor: int) -> list[tuple[int, str, str | None, dict]]:
         with self.db.read() as session:
             return events_repo.snapshots_after(session, cursor, limit=POLL_BATCH)
@@ -74,7 +85,15 @@ class SQLitePoller:
             try:
                 if not self.hub.subscribers:
                     self._cursor = max(self._cursor, await asyncio.to_thread(self._last_id))
+                    self._alarm_cursor = max(self._alarm_cursor, await asyncio.to_thread(self._last_alarm_id))
                     continue
+                while True:
+                    alarms = await asyncio.to_thread(self._fetch_alarms, self._alarm_cursor)
+                    for row_id, kind, alarm in alarms:
+                        self._alarm_cursor = row_id
+                        self.hub.dispatch(AlarmEvent(kind=kind, alarm=alarm))
+                    if len(alarms) < POLL_BATCH:
+                        break
                 while True:
                     rows = await asyncio.to_thread(self._fetch, self._cursor)
                     for row_id, valve_id, site, prognosis in rows:
@@ -149,11 +168,11 @@ class PostgresListener:
         if not self.hub.subscribers:  # nobody to tell: skip parsing (a fleet request sends hundreds)
             return
         try:
-            event = PrognosisEvent.from_notify_payload(payload)
+            event = event_from_notify_payload(payload)
         except (ValueError, KeyError, TypeError):
-            log.warning("ignoring a malformed prognosis notification: %.200s", payload)
+            log.warning("ignoring a malformed event notification: %.200s", payload)
             return
-        if event.prognosis is None and event.last_t is not None:
+        if isinstance(event, PrognosisEvent) and event.prognosis is None and event.last_t is not None:
             found = await asyncio.to_thread(self._load, event.valve_id, event.last_t)
             if found is None:
                 return

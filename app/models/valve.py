@@ -21,6 +21,7 @@ class Valve(Base):
         Index("ix_valves_rul_p50_s_valve_id", "rul_p50_s", "valve_id"),
         Index("ix_valves_rul_p10_s_valve_id", "rul_p10_s", "valve_id"),
         Index("ix_valves_ne107_rank_valve_id", "ne107_rank", "valve_id"),
+        Index("ix_valves_ne107_stale_at", "ne107_stale_at"),
     )
 
     valve_id: Mapped[str] = mapped_column(String(64), primary_key=True)
@@ -63,6 +64,10 @@ class Valve(Base):
     received_at: Mapped[datetime | None] = mapped_column(UtcDateTime)
     ne107_stale_at: Mapped[datetime | None] = mapped_column(UtcDateTime)
     travel: Mapped[dict[str, Any] | None] = mapped_column(JsonType)
+    # the NE 107 conditions with an active alarm (app/services/alarms.py), and whether the stale
+    # telemetry alarm is raised (what the worker's scan looks for)
+    alarm_conditions: Mapped[list[str] | None] = mapped_column(JsonType)
+    stale_alarmed: Mapped[bool] = mapped_column(Boolean, nullable=False, default=False, server_default="0")
 
     created_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow, nullable=False)
     updated_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow, nullable=False)

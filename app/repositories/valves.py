@@ -69,7 +69,7 @@ def lock_states(session: Session, valve_ids: Iterable[str]) -> dict[str, Any]:
     def build():
         v = Valve.__table__.c
         return (select(v.valve_id, v.model_id, v.site, v.last_t, v.estimate, v.prognosis, v.batches, v.life,
-                       v.usage_rate, v.travel, v.ne107)
+                       v.usage_rate, v.travel, v.ne107, v.alarm_conditions)
                 .where(v.valve_id.in_([bindparam(f"id_{i}") for i in range(len(ids))]))
                 .order_by(v.valve_id).with_for_update())
 
@@ -110,7 +110,7 @@ LISTING_COLUMNS = tuple(c for c in Valve.__table__.c if c.name not in ("estimate
 
 STATE_COLUMNS = ("estimate", "last_t", "prognosis", "model_version", "rul_mean_s", "rul_p05_s",
                  "rul_p10_s", "rul_p50_s", "rul_p95_s", "status", "converged", "ne107", "ne107_rank",
-                 "received_at", "ne107_stale_at", "travel")
+                 "received_at", "ne107_stale_at", "travel", "alarm_conditions")
 
 
 def clear_state(valve: Valve) -> None:

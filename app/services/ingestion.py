@@ -30,6 +30,7 @@ from app.repositories import valve_models as models_repo
 from app.repositories import valves as valves_repo
 from app.repositories.samples import pack
 from app.schemas.prognosis import prognosis_document
+from app.services import alarms as alarms_service
 from app.services import model_objects
 from app.services.ne107 import Ne107Status, Observation, StatusRules, TravelState, check_travel, classify
 from app.services.prognosis_summary import summary_columns
@@ -59,6 +60,7 @@ class _Valve:
     rate: UsageRate | None = None  # this life's usage-rate statistics, advanced batch by batch
     rules: StatusRules = field(default_factory=StatusRules)
     ne107: Ne107Status | None = None  # after the valve's last new batch (_rows)
+    alarm_conditions: list[str] = field(default_factory=list)  # with an active alarm (_follow_alarms)
     travel: TravelState = field(default_factory=TravelState)  # advanced batch by batch
 
 
@@ -219,7 +221,8 @@ def _valve_state_rows(valves: dict[str, _Valve], now: datetime) -> list[list[dic
             continue
         row = {"valve_id": vid, "last_t": v.last_t, "batches": v.row.batches + len(v.new), "updated_at": now,
                "ne107": v.ne107.as_dict(), "ne107_rank": v.ne107.rank, "received_at": now,
-               "ne107_stale_at": now + timedelta(seconds=v.rules.stale_after_s), "travel": v.travel.as_dict()}
+               "ne107_stale_at": now + timedelta(seconds=v.rules.stale_after_s), "travel": v.travel.as_dict(),
+               "alarm_conditions": v.alarm_conditions, "stale_alarmed": False}
         if v.estimate is None or v.prognosis is None:
             without.append(row)
             continue
@@ -229,6 +232,16 @@ def _valve_state_rows(valves: dict[str, _Valve], now: datetime) -> list[list[dic
             "model_version": v.prognosis["model_version"], "usage_rate": v.rate.to_dict(),
             "usage_rate_high": v.prognosis["usage_rate"]["high"], **summary_columns(v.prognosis)})
     return [rows for rows in (with_estimate, without) if rows]
+
+
+def _follow_alarms(session: Session, valves: dict[str, _Valve], now: datetime) -> None:
+    """Raise and clear each valve's alarms along the NE 107 statuses of its new batches (a new
+    batch also ends stale telemetry); no query while no condition comes or goes."""
+    for vid, v in valves.items():
+        if v.new:
+            v.alarm_conditions = alarms_service.follow_conditions(
+                session, valve_id=vid, life=v.row.life, site=v.row.site, active=v.row.alarm_conditions or [],
+                statuses=[status for _, _, status in v.computed], at=now)
 
 
 def ingest_batches(db: Database, batches: list[ParsedBatch], *, valve_loc: Loc | None = None,
@@ -247,6 +260,7 @@ def ingest_batches(db: Database, batches: list[ParsedBatch], *, valve_loc: Loc |
         _filter_and_predict(valves, executor)
         now = utcnow()
         results, batch_rows, snapshot_rows = _rows(plan, valves, now)
+        _follow_alarms(session, valves, now)
         telemetry_repo.insert_batches(session, batch_rows)
         telemetry_repo.insert_snapshots(session, snapshot_rows)
         for rows in _valve_state_rows(valves, now):

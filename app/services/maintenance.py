@@ -21,6 +21,7 @@ from app.repositories import maintenance as maintenance_repo
 from app.repositories import valve_models as models_repo
 from app.repositories import valves as valves_repo
 from app.services import model_objects
+from app.services.alarms import clear_all as clear_all_alarms
 from app.services.webhooks import enqueue
 
 # the valve's summary columns of a life that has no prognosis yet
@@ -95,6 +96,7 @@ def record_event(db: Database, *, valve_id: str, kind: str, t: float, note: str 
             if crossed is not None:
                 life.eol_usage_s, life.eol_source = crossed, "estimate"
         life.ended_t, life.ended_by, life.usage_time_s = t, kind, usage
+        clear_all_alarms(session, valve, note=f"the valve was {kind}")
         valve.life += 1
         for column, value in _NO_PROGNOSIS.items():
             setattr(valve, column, value)

@@ -216,20 +216,21 @@ def conditions(obs: Observation, rules: StatusRules) -> list[Reason]:
                             "past end of life: the 90 deg stroke takes "
                             + ("ever" if stroke is None else f"{stroke:.1f} s")
                             + (f", limit {limit:.1f} s" if limit is not None else "")))
+    # the lesser conditions still hold past end of life (their alarms stay until maintenance)
+    if limit is not None and (stroke is None or stroke > rules.stroke_time_warning_fraction * limit):
+        found.append(Reason("stroke_time_warning", "out_of_specification",
+                            ("the valve no longer completes a 90 deg stroke" if stroke is None else
+                             f"90 deg stroke time {stroke:.1f} s is above "
+                             f"{rules.stroke_time_warning_fraction:.0%} of its limit {limit:.1f} s")))
+    if p.get("status") == "learning":
+        found.append(Reason("learning", "check_function",
+                            "the wear rate is still being learned: the RUL is not yet usable"))
     else:
-        if stroke is not None and limit is not None and stroke > rules.stroke_time_warning_fraction * limit:
-            found.append(Reason("stroke_time_warning", "out_of_specification",
-                                f"90 deg stroke time {stroke:.1f} s is above "
-                                f"{rules.stroke_time_warning_fraction:.0%} of its limit {limit:.1f} s"))
-        if p.get("status") == "learning":
-            found.append(Reason("learning", "check_function",
-                                "the wear rate is still being learned: the RUL is not yet usable"))
-        else:
-            q = _rul_quantile(rul, 1.0 - rules.confidence)
-            if q is not None and q <= rules.planning_horizon_s:
-                found.append(Reason("eol_within_horizon", "maintenance_required",
-                                    f"end of life within {rules.planning_horizon_s:g} s of usage with "
-                                    f"{rules.confidence:.0%} confidence (RUL quantile {q:.0f} s)"))
+        q = _rul_quantile(rul, 1.0 - rules.confidence)
+        if q is not None and q <= rules.planning_horizon_s:
+            found.append(Reason("eol_within_horizon", "maintenance_required",
+                                f"end of life within {rules.planning_horizon_s:g} s of usage with "
+                                f"{rules.confidence:.0%} confidence (RUL quantile {q:.0f} s)"))
     return sorted(found, key=lambda r: RANK[r.category])
 
 

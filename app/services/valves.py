@@ -15,6 +15,7 @@ from app.repositories import maintenance as maintenance_repo
 from app.repositories import telemetry as telemetry_repo
 from app.repositories import valve_models as models_repo
 from app.repositories import valves as valves_repo
+from app.services.alarms import clear_all as clear_all_alarms
 from app.services.ne107 import CHECK_FUNCTION_RANK, RANK, with_staleness
 from app.services.prognosis_summary import summary_from_row
 from app.services.usage_rate import DAY_S, calendar_date
@@ -76,6 +77,7 @@ def reset_valve(db: Database, *, valve_id: str) -> dict[str, Any]:
         if valve is None:
             raise NotFound(f"valve {valve_id!r} is not registered", loc=("path", "valve_id"))
         batches, snapshots = telemetry_repo.delete_valve_history(session, valve_id)
+        clear_all_alarms(session, valve, note="the valve was reset")
         valves_repo.clear_state(valve)
         session.flush()
         return {"valve": _view(valve), "deleted_batches": batches, "deleted_snapshots": snapshots}

@@ -23,12 +23,14 @@ from prognostics import PrognosticsError, SurrogateFit, ValveParams, fit_surroga
 from app.db.engine import Database
 from app.repositories import jobs as jobs_repo
 from app.repositories import valve_models as models_repo
+from app.services.alarms import raise_stale_alarms
 from app.services.retention import RetentionPolicy, prune
 from app.worker.webhook_delivery import DeliveryPolicy, DeliveryThread
 
 log = logging.getLogger("valve_health.worker")
 
 FitFunction = Callable[[ValveParams], SurrogateFit]
+STALE_SCAN_S = 5.0  # how often the loop raises the alarms of valves whose telemetry turned stale
 
 
 def default_worker_id() -> str:
@@ -132,19 +134,33 @@ def _prune(db: Database, retention: RetentionPolicy) -> None:
                  report.batches, report.samples, report.valves, report.minutes)
 
 
+def _raise_stale(db: Database) -> None:
+    try:
+        raised = raise_stale_alarms(db)
+    except Exception:  # a database hiccup: the next scan tries again
+        log.exception("raising stale-telemetry alarms failed")
+        return
+    if raised:
+        log.info("raised %d stale-telemetry alarms", raised)
+
+
 def run_forever(db: Database, *, stop: threading.Event, poll_s: float = 1.0, lease_s: float = 1800.0,
                 max_attempts: int = 3, worker_id: str | None = None, fit: FitFunction = fit_surrogate,
                 retention: RetentionPolicy | None = None, webhooks: DeliveryPolicy | None = None) -> None:
     """Poll until ``stop`` is set; drains the queue before sleeping. With ``retention``, prunes
-    raw telemetry at start and every ``retention.interval_s`` between jobs. With ``webhooks``,
-    delivers the webhook outbox in a thread of its own meanwhile."""
+    raw telemetry at start and every ``retention.interval_s`` between jobs; raises stale-telemetry
+    alarms every ``STALE_SCAN_S``. With ``webhooks``, delivers the webhook outbox in a thread of
+    its own meanwhile."""
     worker_id = worker_id or default_worker_id()
     log.info("refit worker %s started", worker_id)
     delivery = DeliveryThread(db, webhooks, stop=stop, worker_id=worker_id) if webhooks is not None else None
     if delivery is not None:
         delivery.start()
-    next_prune = time.monotonic()
+    next_prune = next_stale = time.monotonic()
     while not stop.is_set():
+        if time.monotonic() >= next_stale:
+            _raise_stale(db)
+            next_stale = time.monotonic() + STALE_SCAN_S
         if retention is not None and time.monotonic() >= next_prune:
             _prune(db, retention)
             next_prune = time.monotonic() + retention.interval_s

@@ -53,3 +53,15 @@ def test_valve_streamed_to_eol_matches_library(registered, db):
     assert final["rul_s"]["p50"] < 0.2 * sim.truth.eol_s, (final["rul_s"], sim.truth.eol_s)
     due = registered.get(f"{API}/maintenance/due", params={"horizon_s": 0.2 * sim.truth.eol_s}).json()
     assert [i["valve_id"] for i in due["items"]] == ["v1"]
+
+    # NE 107: never good once worn out, and failure past the stroke-time limit; alarms raised once each
+    for snap in history:
+        p = snap["prognosis"]
+        if p["status"] == "end_of_life" or p["stroke_time_s"] >= p["max_stroke_time_s"]:
+            assert p["ne107"]["category"] == "failure", (snap["samples"], p["ne107"])
+    assert final["ne107"]["category"] in ("failure", "maintenance_required"), final["ne107"]
+    alarms = registered.get(f"{API}/alarms", params={"state": "all"}).json()["items"]
+    active = [a["condition"] for a in alarms if a["state"] == "active"]
+    assert len(active) == len(set(active)) and "eol_within_horizon" in active, alarms
+    if final["ne107"]["category"] == "failure":
+        assert [a["severity"] for a in alarms if a["condition"] == "end_of_life"] == ["failure"]

@@ -16,10 +16,25 @@ def test_api_keys_parse_into_roles():
     assert parse_api_keys("") == {}
 
 
+def test_named_keys_and_unnamed_keys_shown_by_role_and_fingerprint():
+    colon_key = "with:colon:" + "c" * 10
+    settings = Settings(api_keys=f"{A1}:admin:Alice Smith, {R1}:read,{colon_key}:admin:night shift")
+    assert settings.api_key_roles == {A1: "admin", R1: "read", colon_key: "admin"}
+    names = settings.api_key_names
+    assert (names[A1], names[colon_key]) == ("Alice Smith", "night shift")
+    assert names[R1] == "read key " + __import__("hashlib").sha256(R1.encode()).hexdigest()[:6]
+    assert R1 not in names[R1]
+
+
 @pytest.mark.parametrize("spec, fragment", [
     (f"{K}:root", "'root'"),
-    ("justakey-justakey", "entry 0 must look like 'key:role' \\(it has no role\\)"),
-    (":admin", "entry 0 must look like 'key:role' \\(it has no key\\)"),
+    ("justakey-justakey", "entry 0 must look like 'key:role' or 'key:role:name' \\(it has no role\\)"),
+    (":admin", "entry 0 must look like 'key:role' or 'key:role:name' \\(it has no key\\)"),
+    (f"{K}:admin:", "entry 0 \\(role 'admin'\\) has a name that is empty"),
+    (f"{K}:admin:{'n' * 65}", "longer than 64 characters"),
+    (f"{K}:admin:alice,{K}:admin:bob", "entry 1 \\(role 'admin'\\) repeats a key with another name"),
+    (f"{K}:boss:root", "entry 0 has role 'root'; roles are admin, ingest, read"),
+    (f"read:{K}", "entry 0 \\(role of 16 characters\\) is 4 characters long"),  # written the wrong way round
     (f"{K}:read,{K}:admin", "different role"),
     (f"{A1}:admin,short-key:read", "entry 1 \\(role 'read'\\) is 9 characters long; keys must have at least 16"),
     (f"{A1}:admin,{'x' * 15}\x00:read", "entry 1 \\(role 'read'\\) holds a space or control character"),

@@ -134,6 +134,29 @@ def test_filters_by_valve_and_site(fleet, samples):
             _nothing_more(ws, 0.3)
 
 
+def test_alarm_transitions_are_pushed_to_every_instance(fleet, servers, samples):
+    """Raised on one instance, seen on another through the database; acknowledged likewise."""
+    import httpx
+
+    other = servers()
+    with _ws(other) as ws, _ws(fleet, site="south") as south:
+        body = samples.slice(0, 100).body(batch_id="faulty")
+        body["command_ma"][4] = 1.0  # a broken loop: NE 43
+        assert httpx.post(f"{fleet.url}{API}/valves/v1/telemetry", json=body, headers=INGEST).status_code == 200
+        first = [_recv(ws), _recv(ws)]
+        assert sorted(m["type"] for m in first) == ["alarm", "prognosis"]
+        raised = next(m for m in first if m["type"] == "alarm")
+        listed = httpx.get(f"{fleet.url}{API}/alarms", headers=ADMIN).json()["items"]
+        assert raised == {"type": "alarm", "transition": "raised", "valve_id": "v1", "site": "north",
+                          "alarm": listed[0]}
+        assert raised["alarm"]["condition"] == "loop_fault"
+        acked = httpx.post(f"{other.url}{API}/alarms/{listed[0]['id']}/ack", json={"note": "seen"}, headers=ADMIN)
+        assert acked.status_code == 200
+        message = _recv(ws)
+        assert (message["transition"], message["alarm"]) == ("acknowledged", acked.json())
+        _nothing_more(south, 0.3)
+
+
 def test_fan_out_between_app_instances_through_the_database(fleet, servers, samples):
     """Each app has its own hub: a message on the other instance can only come through the database."""
     other = servers()

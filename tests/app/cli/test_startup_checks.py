@@ -48,7 +48,7 @@ def free_port() -> int:
     (["serve", "--port", "0"], {}, "valve-health serve: argument --port: must be 1-65535, was 0"),
     (["demo", "--port", "70000"], {}, "valve-health demo: argument --port: must be 1-65535, was 70000"),
     (["serve"], {"VALVE_HEALTH_API_KEYS": "secret"},
-     "valve-health serve: VALVE_HEALTH_API_KEYS: API key entry 0 must look like 'key:role' (it has no role)"),
+     "valve-health serve: VALVE_HEALTH_API_KEYS: API key entry 0 must look like 'key:role' or 'key:role:name' (it has no role)"),
     (["serve"], {"VALVE_HEALTH_INGEST_THREADS": "0"},
      "valve-health serve: VALVE_HEALTH_INGEST_THREADS was '0': Input should be greater than or equal to 1"),
     (["serve", "--host", "0.0.0.0"], {},

@@ -33,7 +33,9 @@ def test_a_healthy_converged_valve_is_good():
 def test_friction_worn_valve_past_end_of_life_is_failure_even_while_tracking():
     # the estimate is still "tracking" but the stroke takes longer than its limit
     status = classify(Observation(doc(status="tracking", stroke=8.5, limit=8.0, p10=0.0, p05=0.0)), RULES)
-    assert status.category == "failure" and codes(status) == ["end_of_life"]
+    # the lesser conditions still hold, most severe first
+    assert status.category == "failure"
+    assert codes(status) == ["end_of_life", "stroke_time_warning", "eol_within_horizon"]
     assert status.reasons[0].message == "past end of life: the 90 deg stroke takes 8.5 s, limit 8.0 s"
     assert classify(Observation(doc(status="end_of_life", stroke=7.0)), RULES).category == "failure"
     assert classify(Observation(doc(stroke=None)), RULES).category == "failure"  # never completes a stroke
@@ -67,7 +69,8 @@ def test_learning_stale_and_loop_fault_are_check_function_and_the_most_severe_wi
     fault = classify(Observation(doc(stroke=6.5), loop_fault_samples=3), RULES)
     assert (fault.category, codes(fault)) == ("check_function", ["loop_fault", "stroke_time_warning"])
     worst = classify(Observation(doc(stroke=9.0), loop_fault_samples=1, received_age_s=1e4), RULES)
-    assert worst.category == "failure" and codes(worst)[0] == "end_of_life"
+    assert worst.category == "failure"
+    assert codes(worst) == ["end_of_life", "stale_telemetry", "loop_fault", "stroke_time_warning"]
     assert classify(Observation(None), RULES).category == "check_function"  # no data yet
 
 
