@@ -6,7 +6,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import BigInteger, Boolean, Float, ForeignKey, Index, Integer, String
+from sqlalchemy import BigInteger, Boolean, Float, ForeignKey, Index, Integer, String, false
 from sqlalchemy.orm import Mapped, mapped_column
 
 from app.db.engine import Base
@@ -67,7 +67,7 @@ class Valve(Base):
     # the NE 107 conditions with an active alarm (app/services/alarms.py), and whether the stale
     # telemetry alarm is raised (what the worker's scan looks for)
     alarm_conditions: Mapped[list[str] | None] = mapped_column(JsonType)
-    stale_alarmed: Mapped[bool] = mapped_column(Boolean, nullable=False, default=False, server_default="0")
+    stale_alarmed: Mapped[bool] = mapped_column(Boolean, nullable=False, server_default=false())
 
     created_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow, nullable=False)
     updated_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow, nullable=False)
