@@ -1,7 +1,9 @@
 """``valve-health demo``: the service on a fresh SQLite file with its refit worker, and a simulated
 fleet (``prognostics.simulate``) streamed through the real HTTP API at accelerated time. A valve
 whose simulated life reaches its true end gets a ``failed`` event there and, a while later, a
-``replaced`` event and a new simulated life, so the demo runs until stopped."""
+``replaced`` event and a new simulated life, so the demo runs until stopped. One valve's logger
+goes quiet now and then (stale telemetry) and one valve's 4-20 mA loop breaks now and then (NAMUR
+NE 43 loop faults), so the fleet shows every NE 107 category over time."""
 
 from __future__ import annotations
 
@@ -24,6 +26,13 @@ SITES = ("north", "south", "east", "west")
 MODES = ("friction", "resistance", "both")
 MOVING_FRACTIONS = (1.0, 0.75, 0.5, 0.3)
 LIFE_FACTORS = (1.0, 0.6, 1.5, 0.8, 1.2)  # life at full motion relative to ~10,000 s
+# the demo model's NE 107 rules: lives of hours at accelerated time, a fleet posted every second
+DEMO_RULES = {"planning_horizon_s": 2500.0, "stroke_time_warning_fraction": 0.95, "stale_after_s": 8.0}
+# (period, start, length) in wall seconds: when valve-07's logger is silent and valve-05's loop broken
+OUTAGE = (150.0, 100.0, 25.0)
+LOOP_FAULT = (90.0, 60.0, 15.0)
+LOOP_FAULT_MA = 1.8  # what a broken 4-20 mA loop reads (below NAMUR NE 43's 3.6 mA)
+MAX_BATCH_SAMPLES = 50_000  # a backlog after an outage goes in pieces
 
 
 @dataclass
@@ -40,6 +49,8 @@ class DemoValve:
     life: int = 1
     base_s: float = 0.0  # simulated time at which this life's t_s = 0 is streamed
     ended_at: float | None = None  # wall clock (monotonic) at which this life's stream ended
+    outage: tuple[float, float, float] | None = None  # (period, start, length), wall s: nothing posted
+    loop_fault: tuple[float, float, float] | None = None  # (period, start, length), wall s: broken loop
 
     def simulate(self, params, rng: np.random.Generator) -> None:
         """A new simulated life of this valve's scenario, streamed from its start."""
@@ -73,7 +84,8 @@ def fleet(n: int, params, *, max_usage_s: float | None = None) -> list[DemoValve
         scenario = Scenario(f"{mode}-{int(fraction * 100)}", share_b * w_b / life,
                             (1.0 - share_b) * w_r / life, fraction, duration_s=max_usage_s)
         out.append(DemoValve(valve_id=f"valve-{i + 1:02d}", site=SITES[(i // 4) % len(SITES)],
-                             label=f"{mode} wear, moving {fraction:.0%}, life x{life:g}", scenario=scenario))
+                             label=f"{mode} wear, moving {fraction:.0%}, life x{life:g}", scenario=scenario,
+                             outage=OUTAGE if i == 6 else None, loop_fault=LOOP_FAULT if i == 4 else None))
     return out
 
 
@@ -103,14 +115,15 @@ def _print_fleet(http: httpx.Client, valves: list[DemoValve], sim_s: float) -> N
     page = _check(http.get(f"{API}/valves", params={"sort": "rul", "limit": 1000}))
     truth = {v.valve_id: v for v in valves}
     print(f"\n-- simulated time {sim_s:,.0f} s --")
-    print(f"{'valve':<10} {'site':<6} {'status':<12} {'usage s':>9} {'RUL p50 s':>10} {'true RUL s':>10}  profile")
+    print(f"{'valve':<10} {'site':<6} {'status':<12} {'NE 107':<21} {'usage s':>9} {'RUL p50 s':>10} "
+          f"{'true RUL s':>10}  profile")
     for item in page["items"]:
         v = truth.get(item["valve_id"])
         prog = item["prognosis"] or {}
         rul = (prog.get("rul_s") or {}).get("p50")
         true_rul = None if v is None or v.eol_s is None else max(v.eol_s - item["usage_time_s"], 0.0)
         print(f"{item['valve_id']:<10} {item['site'] or '':<6} {prog.get('status') or '-':<12} "
-              f"{item['usage_time_s']:>9.0f} {'-' if rul is None else f'{rul:,.0f}':>10} "
+              f"{item['ne107']['category']:<21} {item['usage_time_s']:>9.0f} {'-' if rul is None else f'{rul:,.0f}':>10} "
               f"{'-' if true_rul is None else f'{true_rul:,.0f}':>10}  {v.label if v else ''}")
     sys.stdout.flush()
 
@@ -132,7 +145,14 @@ def stream(http: httpx.Client, valves: list[DemoValve], *, speed: float, batch_s
     """
     sim_s = 0.0
     posted = 0
-    next_report = time.monotonic() + report_every_s
+    started = time.monotonic()
+    next_report = started + report_every_s
+
+    def within(window: tuple[float, float, float] | None, tick: float) -> bool:
+        if window is None:
+            return False
+        period, start, length = window
+        return start <= (tick - started) % period < start + length
 
     def renewable(v: DemoValve) -> bool:
         return replace_after_s is not None and renew is not None and (lives is None or v.life < lives)
@@ -156,12 +176,15 @@ def stream(http: httpx.Client, valves: list[DemoValve], *, speed: float, batch_s
                     v.life += 1
                     renew(v)
                 continue
-            end = int(np.searchsorted(v.t_s + v.base_s, sim_s, side="right"))
-            if end <= v.cursor:
+            end = min(int(np.searchsorted(v.t_s + v.base_s, sim_s, side="right")), v.cursor + MAX_BATCH_SAMPLES)
+            if end <= v.cursor or within(v.outage, tick):  # a silent logger sends its backlog later
                 continue
             sl = slice(v.cursor, end)
+            command = v.command_ma[sl]
+            if within(v.loop_fault, tick):
+                command = np.full_like(command, LOOP_FAULT_MA)
             batches.append({"valve_id": v.valve_id, "batch_id": f"{v.valve_id}-{v.life}-{v.cursor}",
-                            "t": (v.t_s[sl] + v.base_s + t0).tolist(), "command_ma": v.command_ma[sl].tolist(),
+                            "t": (v.t_s[sl] + v.base_s + t0).tolist(), "command_ma": command.tolist(),
                             "position_deg": v.position_deg[sl].tolist()})
             v.cursor = end
         if batches:
@@ -231,7 +254,7 @@ def run_demo(*, valves: int = 12, speed: float = 200.0, port: int | None = None,
     params = ValveParams()
     try:
         with httpx.Client(base_url=base, timeout=120) as http:
-            _check(http.put(f"{API}/models/{MODEL_ID}", json=params.as_dict()))
+            _check(http.put(f"{API}/models/{MODEL_ID}", json={**params.as_dict(), "ne107": DEMO_RULES}))
             members = fleet(valves, params, max_usage_s=max_usage_s)
             rng = np.random.default_rng(seed)
             for v in members:

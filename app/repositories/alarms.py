@@ -73,14 +73,15 @@ def active_of(session: Session, valve_id: str, conditions: Iterable[str]) -> dic
 
 
 def add(session: Session, **fields: Any) -> Alarm:
-    alarm = Alarm(**fields)
-    session.add(alarm)
-    session.flush()
-    return alarm
+    return _flushed(session, Alarm(**fields))
 
 
 def add_transition(session: Session, **fields: Any) -> AlarmTransition:
-    row = AlarmTransition(**fields)
+    return _flushed(session, AlarmTransition(**fields))
+
+
+def _flushed(session: Session, row: Any) -> Any:
+    """``row`` added and flushed (its id assigned)."""
     session.add(row)
     session.flush()
     return row

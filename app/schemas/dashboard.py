@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from pydantic import BaseModel
+from pydantic import BaseModel, Field
 
 from app.schemas.ne107 import Ne107
 from app.schemas.prognosis import Prognosis
@@ -54,3 +54,4 @@ class SessionInfo(BaseModel):
     auth_required: bool
     role: str | None
     can_read: bool
+    can_act: bool = Field(description="the key may acknowledge and silence alarms (admin)")

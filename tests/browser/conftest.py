@@ -22,7 +22,7 @@ CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networki
                  "--disable-component-update", "--disable-sync", "--no-first-run"]
 SCREENSHOTS = Path(__file__).resolve().parents[2] / "artifacts" / "screenshots"
 API = "/api/v1"
-KEYS = "adm-0123456789abcdef:admin,ing-0123456789abcdef:ingest,rd-0123456789abcdef:read"
+KEYS = "adm-0123456789abcdef:admin:Shift lead,ing-0123456789abcdef:ingest,rd-0123456789abcdef:read"
 ADMIN = {"Authorization": "Bearer adm-0123456789abcdef"}
 INGEST = {"Authorization": "Bearer ing-0123456789abcdef"}
 
@@ -60,8 +60,13 @@ class Console:
     def __init__(self) -> None:
         self.errors: list[str] = []
 
+    # a refused connection only comes after the test's server stopped (its fixture ends before
+    # the page's): a page polling or reconnecting then is no error of the page
+    GONE = "net::ERR_CONNECTION_REFUSED"
+
     def watch(self, page) -> None:
-        page.on("console", lambda m: self.errors.append(f"console.{m.type}: {m.text}") if m.type == "error" else None)
+        page.on("console", lambda m: self.errors.append(f"console.{m.type}: {m.text}")
+                if m.type == "error" and self.GONE not in m.text else None)
         page.on("pageerror", lambda e: self.errors.append(f"pageerror: {e}"))
 
 
@@ -107,12 +112,13 @@ class Telemetry:
         self.cursor: dict[str, int] = {}
         self.start_t: dict[str, float] = {}
 
-    def post(self, server: LiveServer, valve_id: str, n: int = 300) -> dict:
-        """The valve's next ``n`` samples."""
+    def post(self, server: LiveServer, valve_id: str, n: int = 300, *, command_ma: float | None = None) -> dict:
+        """The valve's next ``n`` samples (every command ``command_ma`` when given: a broken loop)."""
         start = self.cursor.get(valve_id, 0)
         stop = min(start + n, self.t.size)
         t0 = self.start_t.setdefault(valve_id, time.time() - self.t[-1] + 5.0)
-        body = {"t": (t0 + self.t[start:stop]).tolist(), "command_ma": self.command_ma[start:stop].tolist(),
+        command = self.command_ma[start:stop] if command_ma is None else np.full(stop - start, command_ma)
+        body = {"t": (t0 + self.t[start:stop]).tolist(), "command_ma": command.tolist(),
                 "position_deg": self.position_deg[start:stop].tolist(), "batch_id": f"{valve_id}-{start}"}
         response = httpx.post(f"{server.url}{API}/valves/{valve_id}/telemetry", json=body, headers=INGEST,
                               timeout=60)

@@ -32,9 +32,9 @@ def session_info(
     """Open: whether keys are required and what the sent key (if any) may do. Always 200, so a
     sign-in page can check a key without provoking an error response."""
     if not settings.auth_enabled:
-        return {"auth_required": False, "role": None, "can_read": True}
+        return {"auth_required": False, "role": None, "can_read": True, "can_act": True}
     role = role_for(settings, credentials.credentials if credentials is not None else None)
-    return {"auth_required": True, "role": role, "can_read": may(role, "read")}
+    return {"auth_required": True, "role": role, "can_read": may(role, "read"), "can_act": may(role, "admin")}
 
 
 @router.get("/prognoses", response_model=FleetPrognoses)

@@ -15,16 +15,19 @@ KEYS = "adm-0123456789abcdef:admin,ing-0123456789abcdef:ingest,rd-0123456789abcd
 
 def test_session_reports_what_a_key_may_do(make_client):
     client = make_client(api_keys=KEYS)
-    assert client.get(f"{API}/session").json() == {"auth_required": True, "role": None, "can_read": False}
-    for key, role, can_read in (("rd-0123456789abcdef", "read", True), ("adm-0123456789abcdef", "admin", True), ("ing-0123456789abcdef", "ingest", False),
-                                ("nope", None, False)):
+    assert client.get(f"{API}/session").json() == {"auth_required": True, "role": None, "can_read": False,
+                                                   "can_act": False}
+    for key, role, can_read, can_act in (("rd-0123456789abcdef", "read", True, False),
+                                         ("adm-0123456789abcdef", "admin", True, True),
+                                         ("ing-0123456789abcdef", "ingest", False, False), ("nope", None, False, False)):
         response = client.get(f"{API}/session", headers={"Authorization": f"Bearer {key}"})
         assert response.status_code == 200
-        assert response.json() == {"auth_required": True, "role": role, "can_read": can_read}
+        assert response.json() == {"auth_required": True, "role": role, "can_read": can_read, "can_act": can_act}
 
 
 def test_session_on_an_open_api(client):
-    assert client.get(f"{API}/session").json() == {"auth_required": False, "role": None, "can_read": True}
+    assert client.get(f"{API}/session").json() == {"auth_required": False, "role": None, "can_read": True,
+                                                   "can_act": True}
 
 
 @pytest.mark.parametrize("path, status", [(f"{API}/prognoses", 200), (f"{API}/valves/v1/samples", 404)])

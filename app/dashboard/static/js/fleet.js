@@ -1,11 +1,14 @@
 // The fleet page: one row per valve, most urgent first, updated live from /api/v1/ws.
 
-import { age, el, finite, fixedHours, hours, niceStep, num, pct, rulHours, STALE_AFTER_S, STATUS_LABEL }
-  from "./format.js";
+import { filterAlarmsBySite, loadAlarms, onAlarm, renderAlarms, setupAlarms } from "./alarms.js";
+import {
+  age, el, finite, fixedHours, hours, NE107_LABEL, NE107_RANK, niceStep, num, pct, rulHours, STALE_AFTER_S,
+  STATUS_LABEL,
+} from "./format.js";
 import { api, liveStream, setLiveState, startPage } from "./session.js";
 
 const STATUS_RANK = { end_of_life: 0, tracking: 1, learning: 2, no_data: 3 };
-const valves = new Map(); // valve_id -> {valve_id, label, site, model_id, last_t, prognosis}
+const valves = new Map(); // valve_id -> {valve_id, label, site, model_id, last_t, prognosis, ne107}
 let sortKey = "urgency";
 let sortDir = 1;
 let siteFilter = "";
@@ -15,6 +18,7 @@ let renderPending = false;
 const rulP50 = (item) => finite(item.prognosis?.rul_s?.p50);
 const rulP05 = (item) => finite(item.prognosis?.rul_s?.p05);
 const ageOf = (item) => (item.last_t ? Date.now() / 1000 - item.last_t : null);
+const ne107Of = (item) => item.ne107?.category ?? "check_function";
 
 // a missing value sorts last whichever the direction
 function compareNullable(a, b, dir) {
@@ -27,6 +31,7 @@ function compareNullable(a, b, dir) {
 const SORTS = {
   valve_id: (item) => item.valve_id,
   site: (item) => item.site ?? null,
+  ne107: (item) => NE107_RANK[ne107Of(item)],
   status: (item) => STATUS_RANK[item.prognosis?.status ?? "no_data"] ?? 3,
   rul_p50: rulP50,
   rul_p05: rulP05,
@@ -40,8 +45,9 @@ const SORTS = {
 
 function compare(a, b) {
   if (sortKey === "urgency") {
-    // end of life first, then the lowest pessimistic RUL (p05), valves without a prognosis last
-    const rank = compareNullable(SORTS.status(a) === 0 ? 0 : 1, SORTS.status(b) === 0 ? 0 : 1, 1);
+    // the most severe NE 107 category first, then the lowest pessimistic RUL (p05), valves
+    // without a prognosis last
+    const rank = compareNullable(SORTS.ne107(a), SORTS.ne107(b), 1);
     return (rank || compareNullable(rulP05(a), rulP05(b), sortDir) || compareNullable(rulP50(a), rulP50(b), sortDir)
             || a.valve_id.localeCompare(b.valve_id));
   }
@@ -63,13 +69,15 @@ function row(item) {
   const status = p?.status ?? "no_data";
   const seconds = ageOf(item);
   const stale = seconds === null || seconds > STALE_AFTER_S;
-  const tr = el("tr", { dataset: { valveId: item.valve_id, status, lastT: item.last_t ?? "" },
+  const tr = el("tr", { dataset: { valveId: item.valve_id, status, ne107: ne107Of(item), lastT: item.last_t ?? "" },
                         class: stale ? "stale" : null });
   tr.append(
     el("td", { dataset: { col: "valve" } }, el("a", { href: `/valves/${encodeURIComponent(item.valve_id)}`,
                                                        title: item.label ?? "" }, item.valve_id),
        item.life > 1 ? el("small", { class: "life", dataset: { life: item.life } }, ` life ${item.life}`) : null),
     el("td", { dataset: { col: "site" } }, item.site ?? "–"),
+    el("td", { dataset: { col: "ne107" }, title: (item.ne107?.reasons ?? []).map((r) => r.message).join("\n") },
+       el("span", { class: `ne107 ${ne107Of(item)}` }, NE107_LABEL[ne107Of(item)])),
     el("td", { dataset: { col: "status" } }, el("span", { class: `badge ${status}` }, STATUS_LABEL[status] ?? status)),
     el("td", { class: "num strong", dataset: { col: "rul" }, title: p?.rul_unbounded_reason ?? null },
        rulHours(p, "p50")),
@@ -97,12 +105,12 @@ function render() {
     th.dataset.dir = th.dataset.sort === sortKey ? (sortDir > 0 ? "asc" : "desc") : "";
   }
   const order = document.getElementById("sort-order");
-  order.textContent = sortKey === "urgency" ? "most urgent first: end of life, then the lowest RUL p05"
+  order.textContent = sortKey === "urgency" ? "most urgent first: NE 107 category, then the lowest RUL p05"
     : `sorted by ${document.querySelector(`#fleet-table th[data-sort=${sortKey}]`).textContent}`;
   document.getElementById("sort-urgency").hidden = sortKey === "urgency";
-  const eol = items.filter((v) => v.prognosis?.status === "end_of_life").length;
+  const failed = items.filter((v) => ne107Of(v) === "failure").length;
   document.getElementById("fleet-count").textContent =
-    `${items.length} valve${items.length === 1 ? "" : "s"}${eol ? `, ${eol} at end of life` : ""}`;
+    `${items.length} valve${items.length === 1 ? "" : "s"}${failed ? `, ${failed} in failure` : ""}`;
   updateHistogram(items);
 }
 
@@ -200,6 +208,7 @@ function onPrognosis(message) {
   else if (item.prognosis && item.prognosis.samples > p.samples) return; // older than what we show
   item.prognosis = p;
   item.last_t = p.last_t;
+  if (p.ne107) item.ne107 = p.ne107;
   if (message.site !== undefined) item.site = message.site;
   scheduleRender();
 }
@@ -233,9 +242,16 @@ function showError(error) {
   box.textContent = `Could not load the fleet: ${error.message}`;
 }
 
+function onAlarmMessage(message) {
+  onAlarm(message);
+  // stale telemetry is raised by the server's clock, not by a batch: refresh the statuses
+  if (message.alarm.condition === "stale_telemetry") reloadSoon();
+}
+
 async function main() {
-  await startPage();
+  const info = await startPage();
   document.getElementById("fleet").hidden = false;
+  setupAlarms({ mayAct: info.can_act });
   for (const th of document.querySelectorAll("#fleet-table th[data-sort]")) {
     th.addEventListener("click", () => {
       sortDir = th.dataset.sort === sortKey ? -sortDir : 1;
@@ -251,14 +267,17 @@ async function main() {
   document.getElementById("site-filter").addEventListener("change", (event) => {
     siteFilter = event.target.value;
     render();
+    filterAlarmsBySite(siteFilter);
   });
   await load();
+  loadAlarms().catch(showError);
   loadScorecard().catch(showError);
   setInterval(() => loadScorecard().catch(showError), SCORECARD_EVERY_MS);
   // every (re)connection reloads the fleet: events from before the subscription (or while
   // disconnected) are not replayed
-  liveStream({ onMessage: onPrognosis, onState: setLiveState, onOpen: reloadSoon });
-  setInterval(scheduleRender, 5000); // ages and staleness move on without new data
+  liveStream({ onMessage: onPrognosis, onAlarm: onAlarmMessage, onState: setLiveState,
+               onOpen: () => { reloadSoon(); loadAlarms().catch(showError); } });
+  setInterval(() => { scheduleRender(); renderAlarms(); }, 5000); // ages move on without new data
 }
 
 main().catch(showError);

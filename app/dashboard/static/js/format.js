@@ -64,3 +64,10 @@ export function el(tag, attrs = {}, ...children) {
   node.append(...children.filter((c) => c !== null && c !== undefined));
   return node;
 }
+
+// NAMUR NE 107 categories, most severe first
+export const NE107_RANK = { failure: 0, check_function: 1, out_of_specification: 2, maintenance_required: 3, good: 4 };
+export const NE107_LABEL = {
+  failure: "failure", check_function: "function check", out_of_specification: "out of specification",
+  maintenance_required: "maintenance required", good: "good",
+};

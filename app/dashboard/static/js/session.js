@@ -15,13 +15,14 @@ export function takeTokenFromAddress() {
 export const apiKey = () => sessionStorage.getItem(STORAGE_KEY);
 export const forgetKey = () => sessionStorage.removeItem(STORAGE_KEY);
 
-export async function api(path, params = {}) {
+export async function api(path, params = {}, { method = "GET", body = undefined } = {}) {
   const url = new URL(API + path, window.location.origin);
   for (const [k, v] of Object.entries(params)) if (v !== null && v !== undefined) url.searchParams.set(k, v);
   const headers = { Accept: "application/json" };
   const key = apiKey();
   if (key) headers.Authorization = `Bearer ${key}`;
-  const response = await fetch(url, { headers });
+  if (body !== undefined) headers["Content-Type"] = "application/json";
+  const response = await fetch(url, { method, headers, body: body === undefined ? undefined : JSON.stringify(body) });
   if (!response.ok) {
     let message = `${response.status} ${response.statusText}`;
     try {
@@ -36,7 +37,10 @@ export async function api(path, params = {}) {
   return response.json();
 }
 
-// -> {auth_required, role, can_read}; GET /session always answers 200 (no console noise)
+/** POST a JSON body -> the answer's JSON (errors as from ``api``). */
+export const apiPost = (path, body) => api(path, {}, { method: "POST", body });
+
+// -> {auth_required, role, can_read, can_act}; GET /session always answers 200 (no console noise)
 export const session = () => api("/session");
 
 const refusal = (info) => (info.role ? `A key with role "${info.role}" may not read the fleet.`
@@ -88,10 +92,11 @@ export async function startPage() {
 }
 
 /**
- * Open /api/v1/ws with the key and filter; reconnect with back-off. ``onOpen`` runs on every
+ * Open /api/v1/ws with the key and filter; reconnect with back-off; prognoses go to
+ * ``onMessage``, alarm transitions to ``onAlarm``. ``onOpen`` runs on every
  * (re)connection, after the server's hello: reload state there, events may have been missed.
  */
-export function liveStream({ valveId = null, site = null, onMessage, onOpen, onState }) {
+export function liveStream({ valveId = null, site = null, onMessage, onAlarm, onOpen, onState }) {
   let delay = 500;
   let socket = null;
   let stopped = false;
@@ -111,6 +116,8 @@ export function liveStream({ valveId = null, site = null, onMessage, onOpen, onS
         onOpen?.();
       } else if (message.type === "prognosis") {
         onMessage(message);
+      } else if (message.type === "alarm") {
+        onAlarm?.(message);
       }
     });
     socket.addEventListener("close", () => {

@@ -2,7 +2,9 @@
 // against the command, the last day per minute (rollups where raw samples were pruned), a
 // usage-range selection and a CSV export; appended to live.
 
-import { age, el, finite, fixedHours, hours, num, pct, rulHours, STALE_AFTER_S, STATUS_LABEL } from "./format.js";
+import {
+  age, el, finite, fixedHours, hours, NE107_LABEL, num, pct, rulHours, STALE_AFTER_S, STATUS_LABEL,
+} from "./format.js";
 import { api, liveStream, setLiveState, startPage } from "./session.js";
 
 const valveId = decodeURIComponent(window.location.pathname.replace(/\/+$/, "").split("/").pop());
@@ -135,6 +137,7 @@ function drawHistory() {
 function summary() {
   const p = snapshots.length ? snapshots[snapshots.length - 1].prognosis : valve?.prognosis;
   const status = p?.status ?? "no_data";
+  const ne107 = valve?.ne107?.category ?? "check_function";
   document.getElementById("valve-title").textContent = valveId;
   document.title = `valve-health · ${valveId}`;
   const lastT = p?.last_t ?? valve?.last_t;
@@ -143,6 +146,8 @@ function summary() {
   document.getElementById("summary").replaceChildren(
     el("div", { class: "fact" }, el("span", {}, valve?.label ?? ""),
        el("strong", {}, el("span", { class: `badge ${status}`, dataset: { col: "status" } }, STATUS_LABEL[status] ?? status))),
+    fact("NE 107", el("span", { class: `ne107 ${ne107}`, dataset: { col: "ne107" } }, NE107_LABEL[ne107] ?? ne107),
+         { title: (valve?.ne107?.reasons ?? []).map((r) => r.message).join("\n") || null }),
     fact("site", valve?.site ?? "–"),
     fact("life", String(valve?.life ?? p?.life ?? 1), { dataset: { col: "life" } }),
     fact("RUL p50 (usage h)", rulHours(p, "p50"), { title: p?.rul_unbounded_reason ?? null }),
@@ -224,6 +229,7 @@ function onPrognosis(message) {
   drawTimer ??= setTimeout(() => { drawTimer = null; drawHistory(); summary(); }, 300);
   traceTimer ??= setTimeout(() => { traceTimer = null; loadTrace().catch(showError); }, 1500);
   if (valve) valve.last_t = p.last_t;
+  if (valve && p.ne107) valve.ne107 = p.ne107;
   minutesTimer ??= setTimeout(() => { minutesTimer = null; loadMinutes().catch(showError); }, 60000);
 }
 
