@@ -104,7 +104,10 @@ def test_a_read_key_sees_the_alarms_but_no_buttons(page, server, telemetry):
 def test_the_valve_page_shows_its_ne107_badge(page, server, telemetry):
     _stuck(server, "b1")
     page.goto(f"{server.url}/valves/b1?token={READ_TOKEN}")
-    badge = page.locator("#summary [data-col=ne107]")
-    badge.wait_for()
-    assert badge.inner_text() == "failure"
-    assert badge.evaluate("(e) => getComputedStyle(e).backgroundColor") == NE107_RGB["failure"]
+    # the summary is redrawn as data arrive: check one element in one go
+    page.wait_for_function("""(() => {
+      const e = document.querySelector("#summary [data-col=ne107]");
+      if (!e || e.textContent !== "failure") return false;
+      const style = getComputedStyle(e);
+      return style.backgroundColor === "%s" && style.color === "rgb(255, 255, 255)";  // readable on it
+    })()""" % NE107_RGB["failure"])
