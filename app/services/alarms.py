@@ -20,6 +20,7 @@ from app.repositories import alarms as alarms_repo
 from app.repositories import valves as valves_repo
 from app.schemas.alarm import AlarmOut
 from app.services.ne107 import CONDITIONS, RANK, Ne107Status, Reason, StatusRules, stale_reason
+from app.services.webhooks import enqueue as enqueue_webhooks
 
 # conditions that raise an alarm: all but the estimate's own state (every valve starts a life
 # learning and without data; that is no event a team acts on)
@@ -49,11 +50,13 @@ def record_transition(session: Session, alarm: Alarm, kind: str, *, site: str | 
     """Record that ``alarm`` (already changed, in ``session``'s transaction) went through
     ``kind`` (raised | acknowledged | silenced | cleared): its history row, holding the alarm as
     it now stands, and the live ``{"type": "alarm"}`` event (NOTIFY on PostgreSQL, delivered on
-    commit; SQLite processes poll the history rows). Every alarm transition goes through here."""
+    commit; SQLite processes poll the history rows), and the ``alarm.<kind>`` webhook deliveries
+    in the outbox. Every alarm transition goes through here."""
     view = AlarmOut.model_validate(alarm_view(alarm, site, at)).model_dump(mode="json")
     row = alarms_repo.add_transition(session, alarm_id=alarm.id, kind=kind, at=at, by=by, note=note,
                                      silenced_until=silenced_until, alarm=view)
     publish_alarm(session, kind=kind, alarm=view)
+    enqueue_webhooks(session, f"alarm.{kind}", view, occurred_at=at)
     return row
 
 

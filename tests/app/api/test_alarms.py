@@ -192,3 +192,31 @@ def test_a_replacement_clears_the_valves_alarms(client, samples):
     assert alarm["acknowledged_by"] is None
     # the open API acknowledges as "open API"
     assert client.post(f"{API}/alarms/{alarm_id}/ack", json={}).json()["acknowledged_by"] == "open API"
+
+
+def test_every_transition_queues_its_webhook_event(client, db, samples):
+    from sqlalchemy import select
+
+    from app.models import WebhookDelivery
+
+    secret = "whsec_MfKQ9r8GKYqrTwjUPD8ILPZIo2LaLaSw"
+    events = ["alarm.raised", "alarm.acknowledged", "alarm.silenced", "alarm.cleared"]
+    hook = {"url": "https://hooks.example.com/alarms", "secret": secret, "events": events}
+    assert client.put(f"{API}/webhooks/ops", json=hook).status_code == 201
+    client.put(f"{API}/models/m1", json=model_body())
+    client.put(f"{API}/valves/v1", json={"model_id": "m1", "site": "north"})
+    faulty = samples.slice(0, 50).body()
+    faulty["command_ma"][0] = 1.0
+    client.post(f"{API}/valves/v1/telemetry", json=faulty)
+    alarm_id = client.get(f"{API}/alarms").json()["items"][0]["id"]
+    client.post(f"{API}/alarms/{alarm_id}/silence", json={"for_s": 60})
+    client.post(f"{API}/alarms/{alarm_id}/ack", json={"note": "seen"})
+    client.post(f"{API}/valves/v1/telemetry", json=samples.slice(50, 100).body())
+    with db.read() as session:
+        queued = session.scalars(select(WebhookDelivery).order_by(WebhookDelivery.id)).all()
+        bodies = [(d.event_type, __import__("orjson").loads(d.body)) for d in queued]
+    assert [t for t, _ in bodies] == ["alarm.raised", "alarm.silenced", "alarm.acknowledged", "alarm.cleared"]
+    final = client.get(f"{API}/alarms/{alarm_id}").json()
+    del final["history"]
+    assert bodies[-1][1]["data"] == final  # the alarm as it stood after the transition
+    assert [b["data"]["acknowledged_by"] for _, b in bodies] == [None, None, "open API", "open API"]
