@@ -83,10 +83,11 @@ def test_acknowledge_records_the_keys_name_when_and_a_note(keyed, samples):
         True, "Alice Smith", "loop checked, WO-12", "active")
     assert before <= datetime.fromisoformat(view["acknowledged_at"]) <= datetime.now(UTC)
     again = keyed.post(f"{API}/alarms/{alarm_id}/ack", json={}, headers=ADMIN)
-    assert again.status_code == 409 and again.json()["detail"][0]["type"] == "already_acknowledged"
-    assert "already acknowledged by Alice Smith" in again.json()["detail"][0]["msg"]
+    assert again.status_code == 409 and again.json()["type"] == "already_acknowledged"
+    assert again.json()["detail"].startswith(f"alarm {alarm_id} was already acknowledged by Alice Smith at ")
     missing = keyed.post(f"{API}/alarms/999999/ack", json={}, headers=ADMIN)
-    assert missing.status_code == 404 and missing.json()["detail"][0]["loc"] == ["path", "alarm_id"]
+    assert missing.status_code == 404 and missing.json()["errors"][0]["loc"] == ["path", "alarm_id"]
+    assert missing.json()["detail"] == "alarm 999999 does not exist"
     assert keyed.post(f"{API}/alarms/0/ack", json={}, headers=ADMIN).status_code == 422
     assert keyed.post(f"{API}/alarms/{alarm_id}/ack", json={"bogus": 1}, headers=ADMIN).status_code == 422
     assert keyed.post(f"{API}/alarms/{alarm_id}/ack", json={"note": "x" * 501}, headers=ADMIN).status_code == 422
@@ -116,8 +117,8 @@ def test_silence_until_a_time_and_its_refusals(keyed, samples):
     url = f"{API}/alarms/{alarm_id}/silence"
     past = (datetime.now(UTC) - timedelta(minutes=1)).isoformat()
     refused = keyed.post(url, json={"until": past}, headers=ADMIN)
-    assert refused.status_code == 422 and refused.json()["detail"][0]["loc"] == ["body", "until"]
-    assert refused.json()["detail"][0]["type"] == "past_time"
+    assert refused.status_code == 422 and refused.json()["errors"][0]["loc"] == ["body", "until"]
+    assert refused.json()["type"] == "past_time"
     for body in ({}, {"until": "2030-01-01T00:00:00Z", "for_s": 60}, {"for_s": 0}, {"for_s": 1e9},
                  {"until": "2030-01-01T00:00:00"}, {"until": "tomorrow"}):
         assert keyed.post(url, json=body, headers=ADMIN).status_code == 422, body
@@ -131,14 +132,14 @@ def test_silence_until_a_time_and_its_refusals(keyed, samples):
     assert view["silenced"] is True and timedelta(seconds=3590) < until - datetime.now(UTC) <= timedelta(seconds=3600)
     assert [a["id"] for a in _alarms(keyed, state="silenced")["items"]] == [alarm_id]
     later = keyed.post(url, json={"until": "2099-01-01T00:00:00Z"}, headers=ADMIN)
-    assert later.status_code == 422 and later.json()["detail"][0]["type"] == "too_far"
+    assert later.status_code == 422 and later.json()["type"] == "too_far"
     history = keyed.get(f"{API}/alarms/{alarm_id}", headers=READ).json()["history"]
     assert [(h["kind"], h["by"], h["note"]) for h in history] == [
         ("raised", "system", None), ("silenced", "Alice Smith", "loop rework tonight")]
     assert datetime.fromisoformat(history[-1]["silenced_until"]) == until
     _post(keyed, samples, 100, 200)  # cleared: nothing left to silence
     cleared = keyed.post(url, json={"for_s": 60}, headers=ADMIN)
-    assert cleared.status_code == 409 and cleared.json()["detail"][0]["type"] == "alarm_cleared"
+    assert cleared.status_code == 409 and cleared.json()["type"] == "alarm_cleared"
 
 
 def test_listing_filters_by_state_valve_and_site(keyed, samples):
