@@ -128,15 +128,16 @@ def _next_state(outcome: Outcome, attempts: int, policy: DeliveryPolicy, now: da
 def run_once(db: Database, policy: DeliveryPolicy, *, client: httpx.Client, worker_id: str,
              executor: ThreadPoolExecutor | None = None, rng: random.Random | None = None,
              batch: int | None = None) -> int:
-    """Try every due delivery claimed in one pass (up to ``batch``, default ``4 × concurrency``);
-    returns how many were claimed (0: nothing due)."""
+    """Try every due delivery claimed in one pass (up to ``batch``, default ``concurrency``: one
+    round of requests, so a stopping worker waits for one round at most); returns how many were
+    claimed (0: nothing due)."""
     rng = rng or random.Random()
     with db.read() as session:
         if not webhooks_repo.any_due(session):
             return 0
     with db.write() as session:
         claimed = webhooks_repo.claim_due(session, worker_id=worker_id, lease_s=policy.lease_s,
-                                          limit=batch or 4 * policy.concurrency)
+                                          limit=batch or policy.concurrency)
     if not claimed:
         return 0
 
