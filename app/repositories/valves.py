@@ -69,7 +69,7 @@ def lock_states(session: Session, valve_ids: Iterable[str]) -> dict[str, Any]:
     def build():
         v = Valve.__table__.c
         return (select(v.valve_id, v.model_id, v.site, v.last_t, v.estimate, v.prognosis, v.batches, v.life,
-                       v.usage_rate, v.travel, v.ne107, v.alarm_conditions)
+                       v.usage_rate, v.travel, v.alarm_conditions)
                 .where(v.valve_id.in_([bindparam(f"id_{i}") for i in range(len(ids))]))
                 .order_by(v.valve_id).with_for_update())
 

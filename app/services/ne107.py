@@ -8,6 +8,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, fields, replace
 from datetime import datetime
+from functools import lru_cache
 from typing import Any, Literal
 
 import numpy as np
@@ -50,13 +51,19 @@ class StatusRules:
 
     @classmethod
     def from_overrides(cls, overrides: Mapping[str, Any] | None) -> "StatusRules":
-        return replace(cls(), **dict(overrides or {}))
+        """The defaults with a model's overrides (cached: every batch asks)."""
+        return _rules(tuple(sorted((overrides or {}).items())))
 
     def as_dict(self) -> dict[str, float]:
         return asdict(self)
 
 
 RULE_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(StatusRules))
+
+
+@lru_cache(maxsize=1024)
+def _rules(overrides: tuple[tuple[str, Any], ...]) -> StatusRules:
+    return replace(StatusRules(), **dict(overrides))
 
 
 @dataclass(frozen=True, slots=True)
@@ -123,38 +130,33 @@ def check_travel(state: TravelState, t_s: np.ndarray, command_ma: np.ndarray, po
     ``max(travel_deviation_deg, deadband)`` from the commanded set-point (eq. 12). A run lasts
     from its first deviating sample to the first sample back within the limit (or the batch's
     last sample); a run that moved less than ``no_movement_deg`` for ``no_movement_s`` is no
-    movement when commanded."""
+    movement when commanded. Vectorized over the runs (this runs for every batch)."""
+    carried = state.since_t is not None
     if t_s.size == 0:
         return TravelCheck(0.0, False, state)
     limit_deg = max(rules.travel_deviation_deg, math.degrees(deadband_rad))
     deviates = np.abs(np.degrees(command_to_setpoint_rad(command_ma)) - position_deg) > limit_deg
-    # run boundaries: starts where deviation begins, ends at the first sample back within limits
-    edges = np.diff(deviates.astype(np.int8), prepend=np.int8(1 if state.since_t is not None else 0))
-    starts = list(np.flatnonzero(edges == 1))
-    ends = list(np.flatnonzero(edges == -1))
-    carried = state.since_t is not None
+    if not carried and not deviates.any():
+        return TravelCheck(0.0, False, TravelState())
+    edges = np.diff(deviates.astype(np.int8), prepend=np.int8(1 if carried else 0))
+    starts = np.flatnonzero(edges == 1)
+    if carried:  # the run under way continues from sample 0 (empty if sample 0 is back in limits)
+        starts = np.concatenate(([0], starts))
+    ends = np.flatnonzero(edges == -1)  # per run but the last open one: its first sample back in limits
+    open_run = bool(deviates[-1])
+    t_end = np.concatenate((t_s[ends], [t_s[-1]])) if open_run else t_s[ends]
+    t_start = t_s[starts]
     if carried:
-        starts.insert(0, 0)
-    longest_s, no_movement = 0.0, False
-    for k, start in enumerate(starts):
-        end = int(ends[k]) if k < len(ends) else None  # index of the first sample back in limits
-        stop = t_s.size if end is None else end
-        seg = position_deg[start:stop]
-        lo, hi = (float(seg.min()), float(seg.max())) if seg.size else (math.inf, -math.inf)
-        t_start = float(t_s[start])
-        if k == 0 and carried:
-            t_start = float(state.since_t)
-            lo, hi = min(lo, state.position_min_deg), max(hi, state.position_max_deg)
-        t_end = float(t_s[end]) if end is not None else float(t_s[-1])
-        duration_s = t_end - t_start
-        longest_s = max(longest_s, duration_s)
-        if duration_s >= rules.no_movement_s and hi - lo < rules.no_movement_deg:
-            no_movement = True
-        if end is None:
-            state = TravelState(t_start, lo, hi)
-    if not deviates[-1]:
-        state = TravelState()
-    return TravelCheck(longest_s, no_movement, state)
+        t_start[0] = state.since_t
+    durations = t_end - t_start
+    # each run's position range: the deviating samples from its start to the next run's start
+    masked = np.where(deviates, position_deg, np.nan)
+    lo, hi = np.fmin.reduceat(masked, starts), np.fmax.reduceat(masked, starts)
+    if carried:
+        lo[0], hi[0] = np.fmin(lo[0], state.position_min_deg), np.fmax(hi[0], state.position_max_deg)
+    no_movement = bool(np.any((durations >= rules.no_movement_s) & (hi - lo < rules.no_movement_deg)))
+    after = TravelState(float(t_start[-1]), float(lo[-1]), float(hi[-1])) if open_run else TravelState()
+    return TravelCheck(float(durations.max()), no_movement, after)
 
 
 @dataclass(frozen=True, slots=True)

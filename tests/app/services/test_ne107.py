@@ -121,3 +121,53 @@ def test_stale_telemetry_is_judged_at_read_time_by_the_server_clock():
         {"code": "stale_telemetry", "category": "check_function",
          "message": "no telemetry received for 1000 s (limit 900 s)"}]}
     assert with_staleness(None, received_at=None, stale_at=None, now=received)["category"] == "check_function"
+
+
+def _reference_travel(state, t, command, position, rules, limit_deg=5.0):
+    """check_travel sample by sample: the definition the vectorized form must meet."""
+    deviates = np.abs(np.degrees(np.radians(90.0) * (command - 4.0) / 16.0) - position) > limit_deg
+    current = None if state.since_t is None else (state.since_t, state.position_min_deg, state.position_max_deg)
+    runs = []
+    for i in range(t.size):
+        if deviates[i]:
+            current = ((t[i], position[i], position[i]) if current is None
+                       else (current[0], min(current[1], position[i]), max(current[2], position[i])))
+        elif current is not None:
+            runs.append((t[i] - current[0], current[2] - current[1]))
+            current = None
+    if current is not None:
+        runs.append((t[-1] - current[0], current[2] - current[1]))
+    return (max((d for d, _ in runs), default=0.0),
+            any(d >= rules.no_movement_s and r < rules.no_movement_deg for d, r in runs),
+            TravelState() if current is None else TravelState(*map(float, current)))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_travel_runs_match_the_sample_by_sample_definition_across_any_split(seed):
+    rng = np.random.default_rng(seed)
+    rules = StatusRules.from_overrides({"no_movement_s": 3.0, "no_movement_deg": 2.0})
+    n = 2000
+    t = np.cumsum(rng.uniform(0.05, 0.2, n))
+    setpoint = np.repeat(rng.choice([0.0, 30.0, 45.0, 90.0], n // 50 + 1), 50)[:n]
+    stuck = np.repeat(rng.random(n // 100 + 1) < 0.3, 100)[:n]
+    position = np.empty(n)
+    y = 0.0
+    for i in range(n):  # a valve that follows slowly, and sometimes sticks for a while
+        if not stuck[i] and rng.random() > 0.3:
+            y += np.clip(setpoint[i] - y, -4.0, 4.0)
+        position[i] = y + rng.normal(0, 0.3)
+    seen = {"no_movement": 0, "carried": 0}
+    command = 4.0 + 16.0 * setpoint / 90.0
+    cuts = np.sort(rng.choice(np.arange(1, n), 12, replace=False))
+    state = expected_state = TravelState()
+    for sl in np.split(np.arange(n), cuts):
+        got = check_travel(state, t[sl], command[sl], position[sl], 0.02, rules)
+        longest, no_movement, expected_state = _reference_travel(expected_state, t[sl], command[sl], position[sl],
+                                                                 rules)
+        assert got.deviation_s == pytest.approx(longest, abs=1e-9)
+        assert got.no_movement == no_movement
+        assert got.state == expected_state
+        seen["no_movement"] += got.no_movement
+        seen["carried"] += state.since_t is not None
+        state = got.state
+    assert seen["no_movement"] > 0 and seen["carried"] > 0  # both paths exercised
