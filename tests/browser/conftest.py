@@ -55,19 +55,30 @@ def browser():
 
 
 class Console:
-    """Console errors and uncaught exceptions of every page opened in a test."""
+    """Console errors and uncaught exceptions of every page opened in a test, while the test
+    runs: once it has returned, its server may stop before its pages close (fixtures end in any
+    order), and a page still polling or reconnecting then is no error of the page."""
 
     def __init__(self) -> None:
         self.errors: list[str] = []
+        self.recording = True
 
-    # a refused connection only comes after the test's server stopped (its fixture ends before
-    # the page's): a page polling or reconnecting then is no error of the page
-    GONE = "net::ERR_CONNECTION_REFUSED"
+    def _record(self, error: str) -> None:
+        if self.recording:
+            self.errors.append(error)
 
     def watch(self, page) -> None:
-        page.on("console", lambda m: self.errors.append(f"console.{m.type}: {m.text}")
-                if m.type == "error" and self.GONE not in m.text else None)
-        page.on("pageerror", lambda e: self.errors.append(f"pageerror: {e}"))
+        page.on("console", lambda m: self._record(f"console.{m.type}: {m.text}") if m.type == "error" else None)
+        page.on("pageerror", lambda e: self._record(f"pageerror: {e}"))
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_call(item):
+    """Stop recording console errors when the test body ends (see Console)."""
+    yield
+    watcher = getattr(item, "funcargs", {}).get("console")
+    if isinstance(watcher, Console):
+        watcher.recording = False
 
 
 @pytest.fixture
