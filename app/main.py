@@ -14,12 +14,15 @@ from app.api import errors, openapi
 from app.api.auth import FailedKeyLimiter
 from app.api.blocking import IngestAdmission, make_executor, make_prognostics_executor
 from app.api.request_guard import RequestGuard
-from app.api.routes import alarms, dashboard_data, health, maintenance, models, scorecard, telemetry, valves, ws
+from app.api.routes import alarms, dashboard_data, health, maintenance, metrics, models, scorecard, telemetry, valves, ws
 from app.api.routes import webhooks as webhook_routes
 from app.dashboard import install as install_dashboard
 from app.db.checkpointer import WalCheckpointer
 from app.db.engine import Database
 from app.events import EventHub
+from app.observability import logs
+from app.observability import metrics as service_metrics
+from app.observability.requests import RequestObserver
 from app.settings import Settings, get_settings
 
 API_PREFIX = "/api/v1"
@@ -31,6 +34,7 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
     """The ASGI app. ``serve`` passes ``start_worker``/``apply_migrations``; tests leave them off."""
     settings = settings or get_settings()
     settings.check_safe_to_serve()  # Settings refuses these at validation; a model_copy skips it
+    logs.configure(settings.log_format)
     log_redaction.install()
 
     @asynccontextmanager
@@ -41,6 +45,7 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
             upgrade(settings.database_url)
         background_checkpoints = settings.sqlite_checkpoint_s > 0
         db = Database.from_settings(settings, sqlite_autocheckpoint=not background_checkpoints)
+        service_metrics.watch_pool(db.engine)
         checkpointer = None
         if db.dialect == "sqlite" and background_checkpoints:
             checkpointer = WalCheckpointer(db.engine, settings.sqlite_checkpoint_s)
@@ -52,14 +57,9 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
         await app.state.events.start()
         worker = None
         if start_worker:
-            from app.services.retention import RetentionPolicy
             from app.worker import WorkerThread
-            from app.worker.webhook_delivery import DeliveryPolicy
 
-            worker = WorkerThread(db, poll_s=settings.worker_poll_s, lease_s=settings.job_lease_s,
-                                  max_attempts=settings.job_max_attempts,
-                                  retention=RetentionPolicy.from_settings(settings),
-                                  webhooks=DeliveryPolicy.from_settings(settings))
+            worker = WorkerThread.from_settings(db, settings)
             worker.start()
         try:
             yield
@@ -72,6 +72,7 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
             if checkpointer is not None:
                 checkpointer.stop()
             db.dispose()
+            service_metrics.process_exited()
 
     # /docs (Swagger UI) and /redoc with their scripts served by the app: no CDN, works offline
     app = FastAPIOffline(
@@ -85,9 +86,12 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
     app.state.failed_keys = FailedKeyLimiter(settings.auth_failures_per_minute)
     app.state.ingest_admission = IngestAdmission(settings.max_queued_ingest_bytes)
     app.add_middleware(RequestGuard, settings=settings, limiter=app.state.failed_keys)
+    # outermost: request ids, latency and (JSON logs) the access line of every answer
+    app.add_middleware(RequestObserver, on_finish=logs.access_line if settings.log_format == "json" else None)
     errors.register(app)
     openapi.install(app)
     app.include_router(health.router)
+    app.include_router(metrics.router)
     for router in (models.router, valves.router, telemetry.router, maintenance.router, scorecard.router,
                    dashboard_data.router, ws.router, alarms.router):
         app.include_router(router, prefix=API_PREFIX)

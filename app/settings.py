@@ -13,8 +13,9 @@ from typing import Literal
 from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-Role = Literal["admin", "ingest", "read"]
-ROLES: tuple[str, ...] = ("admin", "ingest", "read")
+Role = Literal["admin", "ingest", "read", "metrics"]
+# metrics: GET /metrics only (a scraper's key), see docs/operations.md
+ROLES: tuple[str, ...] = ("admin", "ingest", "read", "metrics")
 
 DEFAULT_DATABASE_URL = "sqlite:///./valve_health.db"
 MIN_API_KEY_LENGTH = 16  # characters; a shorter key is refused at start
@@ -174,6 +175,16 @@ class Settings(BaseSettings):
     database_statement_timeout_s: float = Field(30.0, gt=0, le=3600)
     # how long a request waits for a pooled connection when all are busy
     database_pool_timeout_s: float = Field(10.0, gt=0, le=600)
+
+    # deployment: a refit worker rewrites its heartbeat row this often; GET /readyz fails when no
+    # worker's heartbeat is younger than worker_max_age_s
+    worker_heartbeat_s: float = Field(10.0, gt=0, le=3600)
+    worker_max_age_s: float = Field(60.0, gt=0)
+    # "json": one JSON object per log line with request and valve ids (app/observability/logs.py)
+    log_format: Literal["text", "json"] = "text"
+    # serve --workers N: the folder its processes share their metrics in (prometheus_client's
+    # multiprocess mode); unset, a fresh temporary folder removed at exit
+    metrics_dir: str | None = None
 
     sqlite_busy_timeout_ms: int = Field(30_000, ge=0)
     # SQLite: the server checkpoints the write-ahead log from a background thread this often

@@ -96,12 +96,14 @@ class Server(Process):
 
 
 def start_server(database_url: str, *, env: dict[str, str] | None = None, worker: bool = True,
-                 log_dir: Path | None = None, log_level: str = "warning", wrapper: Sequence[str] = ()) -> Server:
+                 log_dir: Path | None = None, log_level: str = "warning", wrapper: Sequence[str] = (),
+                 args: Sequence[str] = ()) -> Server:
     """A ``valve-health serve`` on a spare loopback port, ready to answer; ``wrapper`` is a
-    command prefix (e.g. ``setpriv`` to drop capabilities)."""
+    command prefix (e.g. ``setpriv`` to drop capabilities), ``args`` more options of ``serve``
+    (e.g. ``--workers 2``)."""
     port = free_port()
     log_dir = log_dir or Path(tempfile.mkdtemp(prefix="valve-health-proc-"))
-    command = ["serve", "--port", str(port), "--log-level", log_level, *([] if worker else ["--no-worker"])]
+    command = ["serve", "--port", str(port), "--log-level", log_level, *([] if worker else ["--no-worker"]), *args]
     server = Server(command, _env(database_url, env), log_dir / f"serve-{port}.log", port, wrapper)
     try:
         server.wait_ready()

@@ -17,7 +17,8 @@ from fastapi import HTTPException, status
 from app.settings import Settings
 
 # which roles may call an endpoint of each kind (admin may call everything)
-ALLOWED = {"read": ("read", "admin"), "ingest": ("ingest", "admin"), "admin": ("admin",)}
+ALLOWED = {"read": ("read", "admin"), "ingest": ("ingest", "admin"), "admin": ("admin",),
+           "metrics": ("metrics", "read", "admin")}
 BEARER_HINT = "send Authorization: Bearer KEY"
 
 
@@ -77,6 +78,19 @@ def authorize(settings: Settings, key: str | None, kind: str, *, hint: str = BEA
         raise HTTPException(status.HTTP_403_FORBIDDEN,
                             f"role {role!r} may not do this; it needs one of {', '.join(ALLOWED[kind])}")
     return principal
+
+
+def authorize_counting_failures(settings: Settings, limiter: "FailedKeyLimiter", client: str, key: str | None,
+                                kind: str, *, hint: str = BEARER_HINT) -> Principal:
+    """``authorize`` for the routes outside the request guard (WebSocket, ``/metrics``): an
+    address past the failed-key limit is refused (429) and an unknown key counts against it."""
+    if settings.auth_enabled and key:
+        retry_after = limiter.retry_after_s(client)
+        if retry_after is not None:
+            raise too_many_failures(retry_after)
+        if role_for(settings, key) is None:
+            limiter.record_failure(client)
+    return authorize(settings, key, kind, hint=hint)
 
 
 def bearer_key(authorization: str | None) -> str | None:

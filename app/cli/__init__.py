@@ -1,5 +1,5 @@
 """The ``valve-health`` command line: one module per subcommand (serve, worker, migrate, prune, demo,
-evaluate), each with a ``register(subparsers)``. A misconfiguration is one line on stderr and
+evaluate, warmup, probe), each with a ``register(subparsers)``. A misconfiguration is one line on stderr and
 exit status 2, never a traceback."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import sys
 
 from pydantic import ValidationError
 
-from app.cli import demo, evaluate, migrate, prune, serve, worker
+from app.cli import demo, evaluate, migrate, probe, prune, serve, warmup, worker
 from app.cli.startup_checks import ConfigurationError, unknown_variables_line
 
 
@@ -25,15 +25,20 @@ class OneLineParser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="valve-health", description="Prognostics service for rotary valve actuators.")
     sub = parser.add_subparsers(dest="command", required=True)
-    for command in (serve, worker, migrate, prune, demo, evaluate):
+    for command in (serve, worker, migrate, prune, demo, evaluate, warmup, probe):
         command.register(sub)
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
+def configure_logging() -> None:
+    """The commands' text log lines (``VALVE_HEALTH_LOG_FORMAT=json`` replaces the handler)."""
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     logging.getLogger("alembic").setLevel(logging.WARNING)  # its per-plugin start-up lines bury the URL
     logging.getLogger("httpx").setLevel(logging.WARNING)  # the demo client logs every request
+
+
+def main(argv: list[str] | None = None) -> int:
+    configure_logging()
     args = build_parser().parse_args(argv)
     unknown = unknown_variables_line(os.environ)
     if unknown:

@@ -74,6 +74,19 @@ def _safe_url(url) -> str:
     return url.render_as_string(hide_password=True)
 
 
+def safe_url(database_url: str) -> str:
+    """The database URL without its password, for a log line."""
+    from sqlalchemy.engine import URL, make_url
+
+    try:
+        url = make_url(database_url)
+        bare = URL.create(url.drivername, username=url.username, host=url.host, port=url.port,
+                          database=url.database, query=url.query)
+        return bare.render_as_string(hide_password=False)
+    except Exception:  # not a URL: check_database says so; never echo it
+        return "(unparseable URL)"
+
+
 def check_database(database_url: str, *, connect: bool = True, connect_timeout_s: float = 5.0) -> None:
     """The URL parses, names a supported backend, a SQLite file's folder exists, and (with
     ``connect``) the database answers."""
@@ -136,14 +149,21 @@ def bind_port(host: str, port: int) -> socket.socket:
     return sock
 
 
-def port_number(text: str) -> int:
-    """argparse type of ``--port``: an integer 1-65535 (a larger one would wrap to another port)."""
+def bounded_integer(low: int, high: int):
+    """An argparse type: an integer ``low``-``high`` (the message names the range and the value)."""
     import argparse
 
-    try:
-        port = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer 1-65535, was {text!r}") from None
-    if not 1 <= port <= 65535:
-        raise argparse.ArgumentTypeError(f"must be 1-65535, was {port}")
-    return port
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer {low}-{high}, was {text!r}") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"must be {low}-{high}, was {value}")
+        return value
+
+    return parse
+
+
+# argparse type of ``--port``: an integer 1-65535 (a larger one would wrap to another port)
+port_number = bounded_integer(1, 65535)

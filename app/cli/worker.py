@@ -28,7 +28,7 @@ def cmd_worker(args: argparse.Namespace) -> int:
         run_forever(db, stop=stop, poll_s=args.poll_s or settings.worker_poll_s,
                     lease_s=settings.job_lease_s, max_attempts=settings.job_max_attempts,
                     retention=RetentionPolicy.from_settings(settings),
-                    webhooks=DeliveryPolicy.from_settings(settings))
+                    webhooks=DeliveryPolicy.from_settings(settings), heartbeat_s=settings.worker_heartbeat_s)
     finally:
         db.dispose()
     return 0

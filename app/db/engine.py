@@ -3,6 +3,7 @@ naming convention shared by the ORM models and the Alembic migrations."""
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -10,6 +11,7 @@ from typing import TYPE_CHECKING
 
 import orjson
 from sqlalchemy import Engine, MetaData, create_engine, event
+from sqlalchemy import exc as sa_exc
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import DeclarativeBase, Session, sessionmaker
 
@@ -110,10 +112,50 @@ def _configure_sqlite(engine: Engine, busy_timeout_ms: int, autocheckpoint: bool
             cursor.execute("PRAGMA wal_autocheckpoint=0")
         cursor.close()
 
+    path = engine.url.database
+    if path and path != ":memory:" and not path.startswith("file:"):
+        _discard_read_only_connections(engine, path)
+
     @event.listens_for(engine, "begin")
     def _on_begin(connection) -> None:
         immediate = connection.get_execution_options().get("sqlite_begin_immediate", False)
         connection.exec_driver_sql("BEGIN IMMEDIATE" if immediate else "BEGIN")
+
+
+def _writable(path: str) -> bool:
+    """Whether this process may write the SQLite file and its -wal/-shm companions (a file that
+    does not exist yet is created writable). ``access``, never an open: closing any descriptor
+    of the file would drop the POSIX locks SQLite holds on it in this process."""
+    return all(os.access(name, os.W_OK) for name in (path, f"{path}-wal", f"{path}-shm") if os.path.exists(name))
+
+
+def _discard_read_only_connections(engine: Engine, path: str) -> None:
+    """SQLite opens a connection read-only, for good, when the file is not writable, and while
+    any such connection of the process is open, new ones share its read-only view of the
+    write-ahead log index. So a connection opened while the file was unwritable is never kept:
+    it is closed when it goes back to the pool (and discarded at checkout should one be found),
+    and the first write once the file is writable again succeeds, also when reads or the
+    worker's heartbeat kept opening connections meanwhile."""
+
+    # checked before and after the open: a file made writable while SQLite opened it would pass a
+    # check after the open alone, its connection read-only all the same
+    @event.listens_for(engine, "do_connect")
+    def _note_before_open(_dialect, record, _cargs, _cparams) -> None:
+        record.info["opened_read_only"] = not _writable(path)
+
+    @event.listens_for(engine, "connect")
+    def _note_read_only(_dbapi_connection, record) -> None:
+        record.info["opened_read_only"] = record.info.get("opened_read_only", False) or not _writable(path)
+
+    @event.listens_for(engine, "checkout")
+    def _discard_if_writable_now(_dbapi_connection, record, _proxy) -> None:
+        if record.info.get("opened_read_only") and _writable(path):
+            raise sa_exc.DisconnectionError("SQLite file writable again; reopening its read-only connection")
+
+    @event.listens_for(engine, "checkin")
+    def _close_read_only(_dbapi_connection, record) -> None:
+        if record.info.get("opened_read_only"):
+            record.invalidate()  # closed now; the next checkout opens a new one
 
 
 @dataclass

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 from app.db.engine import Database
 from app.events.protocol import LiveEvent
+from app.observability.metrics import WEBSOCKET_CLIENTS
 
 log = logging.getLogger("valve_health.events")
 
@@ -65,6 +66,7 @@ class EventHub:
         for sub in list(self._subscriptions):
             sub.close = (1012, "server restarting")
             sub.dropped.set()
+        WEBSOCKET_CLIENTS.dec(len(self._subscriptions))
         self._subscriptions.clear()
         self._per_owner.clear()
 
@@ -80,11 +82,13 @@ class EventHub:
         sub = Subscription(valve_id=valve_id, site=site, queue=asyncio.Queue(self.queue_size), owner=owner)
         self._subscriptions.add(sub)
         self._per_owner[owner] += 1
+        WEBSOCKET_CLIENTS.inc()
         return sub
 
     def unsubscribe(self, sub: Subscription) -> None:
         if sub in self._subscriptions:
             self._subscriptions.discard(sub)
+            WEBSOCKET_CLIENTS.dec()
             self._per_owner[sub.owner] -= 1
             if self._per_owner[sub.owner] <= 0:
                 del self._per_owner[sub.owner]

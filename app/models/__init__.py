@@ -7,6 +7,8 @@ from app.models.telemetry import PrognosisSnapshot, TelemetryBatch, TelemetryRol
 from app.models.valve import Valve
 from app.models.valve_model import Surrogate, ValveModel
 from app.models.webhook import Webhook, WebhookDelivery
+from app.models.worker_heartbeat import WorkerHeartbeat
 
 __all__ = ["Alarm", "AlarmTransition", "MaintenanceEvent", "PrognosisSnapshot", "RefitJob", "Surrogate",
-           "TelemetryBatch", "TelemetryRollup", "Valve", "ValveLife", "ValveModel", "Webhook", "WebhookDelivery"]
+           "TelemetryBatch", "TelemetryRollup", "Valve", "ValveLife", "ValveModel", "Webhook", "WebhookDelivery",
+           "WorkerHeartbeat"]

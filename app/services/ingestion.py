@@ -9,6 +9,7 @@ reported as a duplicate, counted once), and it starts after the valve's last acc
 
 from __future__ import annotations
 
+import time
 from concurrent.futures import Executor
 from dataclasses import dataclass, field
 from datetime import datetime, timedelta
@@ -25,6 +26,7 @@ from app.db.engine import Database
 from app.errors import InvalidInput, Loc, NotFound, StaleBatch
 from app.events import publish_prognoses
 from app.models.types import utcnow
+from app.observability.metrics import observe_filter
 from app.repositories import telemetry as telemetry_repo
 from app.repositories import valve_models as models_repo
 from app.repositories import valves as valves_repo
@@ -257,7 +259,9 @@ def ingest_batches(db: Database, batches: list[ParsedBatch], *, valve_loc: Loc |
         valves = _lock_valves(session, batches, valve_loc)
         plan = _plan(session, batches, valves)
         _attach_models(session, valves)
+        started = time.perf_counter()
         _filter_and_predict(valves, executor)
+        observe_filter(time.perf_counter() - started, sum(b.n for v in valves.values() for b in v.new))
         now = utcnow()
         results, batch_rows, snapshot_rows = _rows(plan, valves, now)
         _follow_alarms(session, valves, now)

@@ -25,6 +25,7 @@ from app.repositories import jobs as jobs_repo
 from app.repositories import valve_models as models_repo
 from app.services.alarms import raise_stale_alarms
 from app.services.retention import RetentionPolicy, prune
+from app.worker.heartbeat import Heartbeat
 from app.worker.webhook_delivery import DeliveryPolicy, DeliveryThread
 
 log = logging.getLogger("valve_health.worker")
@@ -146,16 +147,28 @@ def _raise_stale(db: Database) -> None:
 
 def run_forever(db: Database, *, stop: threading.Event, poll_s: float = 1.0, lease_s: float = 1800.0,
                 max_attempts: int = 3, worker_id: str | None = None, fit: FitFunction = fit_surrogate,
-                retention: RetentionPolicy | None = None, webhooks: DeliveryPolicy | None = None) -> None:
+                retention: RetentionPolicy | None = None, webhooks: DeliveryPolicy | None = None,
+                heartbeat_s: float = 10.0) -> None:
     """Poll until ``stop`` is set; drains the queue before sleeping. With ``retention``, prunes
     raw telemetry at start and every ``retention.interval_s`` between jobs; raises stale-telemetry
     alarms every ``STALE_SCAN_S``. With ``webhooks``, delivers the webhook outbox in a thread of
-    its own meanwhile."""
+    its own meanwhile. Writes the worker's heartbeat row every ``heartbeat_s`` meanwhile
+    (app/worker/heartbeat.py)."""
     worker_id = worker_id or default_worker_id()
     log.info("refit worker %s started", worker_id)
     delivery = DeliveryThread(db, webhooks, stop=stop, worker_id=worker_id) if webhooks is not None else None
     if delivery is not None:
         delivery.start()
+    with Heartbeat(db, worker_id, heartbeat_s):
+        _poll(db, stop=stop, poll_s=poll_s, lease_s=lease_s, max_attempts=max_attempts, worker_id=worker_id,
+              fit=fit, retention=retention)
+    if delivery is not None:
+        delivery.join()
+    log.info("refit worker %s stopped", worker_id)
+
+
+def _poll(db: Database, *, stop: threading.Event, poll_s: float, lease_s: float, max_attempts: int,
+          worker_id: str, fit: FitFunction, retention: RetentionPolicy | None) -> None:
     next_prune = next_stale = time.monotonic()
     while not stop.is_set():
         if time.monotonic() >= next_stale:
@@ -171,21 +184,27 @@ def run_forever(db: Database, *, stop: threading.Event, poll_s: float = 1.0, lea
             job_id = None
         if job_id is None:
             stop.wait(poll_s)
-    if delivery is not None:
-        delivery.join()
-    log.info("refit worker %s stopped", worker_id)
 
 
 class WorkerThread:
     """The worker run inside the API process (``valve-health serve`` without --no-worker)."""
 
     def __init__(self, db: Database, *, poll_s: float, lease_s: float, max_attempts: int = 3,
-                 retention: RetentionPolicy | None = None, webhooks: DeliveryPolicy | None = None) -> None:
+                 retention: RetentionPolicy | None = None, webhooks: DeliveryPolicy | None = None,
+                 heartbeat_s: float = 10.0) -> None:
         self._stop = threading.Event()
         self._thread = threading.Thread(
             target=run_forever, name="refit-worker", daemon=True,
             kwargs={"db": db, "stop": self._stop, "poll_s": poll_s, "lease_s": lease_s,
-                    "max_attempts": max_attempts, "retention": retention, "webhooks": webhooks})
+                    "max_attempts": max_attempts, "retention": retention, "webhooks": webhooks,
+                    "heartbeat_s": heartbeat_s})
+
+    @classmethod
+    def from_settings(cls, db: Database, settings) -> "WorkerThread":
+        """The worker with the poll, lease, retention, webhook and heartbeat settings."""
+        return cls(db, poll_s=settings.worker_poll_s, lease_s=settings.job_lease_s,
+                   max_attempts=settings.job_max_attempts, retention=RetentionPolicy.from_settings(settings),
+                   webhooks=DeliveryPolicy.from_settings(settings), heartbeat_s=settings.worker_heartbeat_s)
 
     def start(self) -> None:
         self._thread.start()

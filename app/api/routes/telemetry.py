@@ -14,6 +14,7 @@ from app.api.blocking import IngestAdmission, JSONBytes, run_blocking
 from app.api.deps import authorize_request
 from app.api.openapi import error_responses
 from app.db.engine import Database
+from app.observability.metrics import IngestTally
 from app.schemas.identifiers import ID_PATTERN
 from app.schemas.telemetry import FleetTelemetryIn, FleetTelemetryOut, TelemetryIn, TelemetryOut
 from app.services.ingestion import ingest_batches
@@ -58,36 +59,44 @@ _RESPONSES = error_responses(401, 403, 404, 409, 413, 415, 422, 429, what={
     429: "the ingestion queue is full, or too many unknown keys from this address; see Retry-After",
 })
 
-Work = Callable[[bytes, TelemetryLimits, Database, Executor], dict[str, Any]]
+Work = Callable[[bytes, TelemetryLimits, Database, Executor, IngestTally], dict[str, Any]]
 
 
 async def _ingest(request: Request, work: Work) -> JSONBytes:
     """Authorize an ingestion request, read its body, admit it to the ingestion pool (or 429)
-    and run ``work(body, limits, database, prognostics executor)`` there."""
+    and run ``work(body, limits, database, prognostics executor, tally)`` there; the tally
+    counts the request's batches and samples by outcome (app/observability/metrics.py)."""
     settings: Settings = request.app.state.settings
-    authorize_request(request, "ingest")
-    limits = TelemetryLimits.from_settings(settings, now_s=time.time())
-    body = await request.body()
-    admission: IngestAdmission = request.app.state.ingest_admission
-    if not admission.admit(len(body)):
-        raise HTTPException(status.HTTP_429_TOO_MANY_REQUESTS,
-                            f"the ingestion queue holds {admission.queued_bytes} bytes of telemetry, "
-                            f"more than VALVE_HEALTH_MAX_QUEUED_INGEST_BYTES allows with this request; "
-                            "retry later", headers={"Retry-After": str(admission.RETRY_AFTER_S)})
-    state = request.app.state
+    tally = IngestTally()
     try:
-        return JSONBytes(await run_blocking(
-            request, lambda: work(body, limits, state.db, state.prognostics_executor)))
-    finally:
-        admission.release(len(body))
+        authorize_request(request, "ingest")
+        limits = TelemetryLimits.from_settings(settings, now_s=time.time())
+        body = await request.body()
+        admission: IngestAdmission = request.app.state.ingest_admission
+        if not admission.admit(len(body)):
+            raise HTTPException(status.HTTP_429_TOO_MANY_REQUESTS,
+                                f"the ingestion queue holds {admission.queued_bytes} bytes of telemetry, "
+                                f"more than VALVE_HEALTH_MAX_QUEUED_INGEST_BYTES allows with this request; "
+                                "retry later", headers={"Retry-After": str(admission.RETRY_AFTER_S)})
+        state = request.app.state
+        try:
+            return JSONBytes(await run_blocking(
+                request, lambda: work(body, limits, state.db, state.prognostics_executor, tally)))
+        finally:
+            admission.release(len(body))
+    except Exception as exc:
+        tally.rejected(exc)
+        raise
 
 
 @router.post("/valves/{valve_id}/telemetry", response_model=TelemetryOut,
              openapi_extra={**_body_doc(TelemetryIn), **_SECURITY}, responses=_RESPONSES)
 async def post_valve_telemetry(valve_id: ValveId, request: Request) -> JSONBytes:
-    def work(body: bytes, limits: TelemetryLimits, db: Database, executor: Executor) -> dict:
+    def work(body: bytes, limits: TelemetryLimits, db: Database, executor: Executor, tally: IngestTally) -> dict:
         batch = parse_valve_batch(body, valve_id, limits)
+        tally.parsed([batch])
         (result,) = ingest_batches(db, [batch], valve_loc=("path", "valve_id"), executor=executor)
+        tally.applied([result])
         return {"accepted": result["accepted"], "duplicate": result["duplicate"],
                 "prognosis": result["prognosis"]}
 
@@ -98,9 +107,11 @@ async def post_valve_telemetry(valve_id: ValveId, request: Request) -> JSONBytes
              openapi_extra={**_body_doc(FleetTelemetryIn), **_SECURITY}, responses=_RESPONSES)
 async def post_fleet_telemetry(request: Request) -> JSONBytes:
     """All batches are validated and applied in one transaction: one bad batch rejects the request."""
-    def work(body: bytes, limits: TelemetryLimits, db: Database, executor: Executor) -> dict:
+    def work(body: bytes, limits: TelemetryLimits, db: Database, executor: Executor, tally: IngestTally) -> dict:
         batches = parse_fleet_batches(body, limits)
+        tally.parsed(batches)
         results = ingest_batches(db, batches, executor=executor)
+        tally.applied(results)
         return {"accepted": sum(r["accepted"] for r in results),
                 "duplicates": sum(1 for r in results if r["duplicate"]), "results": results}
 

@@ -13,7 +13,7 @@ import orjson
 from fastapi import APIRouter, HTTPException, Query, WebSocket, status
 from fastapi.responses import JSONResponse
 
-from app.api.auth import FailedKeyLimiter, authorize, bearer_key, role_for, too_many_failures
+from app.api.auth import authorize_counting_failures, bearer_key
 from app.api.errors import http_error_body
 from app.api.request_guard import client_address
 from app.events.hub import EventHub, Subscription
@@ -58,15 +58,8 @@ def _admit(websocket: WebSocket, token: str | None) -> str:
                             "VALVE_HEALTH_WS_ALLOWED_ORIGINS lists the allowed ones")
     key = bearer_key(websocket.headers.get("authorization")) or token
     client = client_address(websocket.scope)
-    if settings.auth_enabled and key:
-        limiter: FailedKeyLimiter = websocket.app.state.failed_keys
-        retry_after = limiter.retry_after_s(client)
-        if retry_after is not None:
-            raise too_many_failures(retry_after)
-        if role_for(settings, key) is None:
-            limiter.record_failure(client)
-    principal = authorize(settings, key, "read",
-                          hint="send Authorization: Bearer KEY or connect with ?token=KEY")
+    principal = authorize_counting_failures(settings, websocket.app.state.failed_keys, client, key, "read",
+                                            hint="send Authorization: Bearer KEY or connect with ?token=KEY")
     owner = f"key:{key}" if principal.authenticated else f"address:{client}"
     hub: EventHub = websocket.app.state.events
     if hub.subscribers >= settings.ws_max_connections:

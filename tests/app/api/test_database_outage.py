@@ -25,7 +25,9 @@ pytestmark = pytest.mark.slow
 
 RETRY_AFTER_S = 2
 ENV = {"VALVE_HEALTH_DATABASE_RETRY_AFTER_S": str(RETRY_AFTER_S), "VALVE_HEALTH_DATABASE_CONNECT_TIMEOUT_S": "2",
-       "VALVE_HEALTH_WORKER_POLL_S": "0.2"}
+       "VALVE_HEALTH_WORKER_POLL_S": "0.2",
+       # heartbeats keep writing (and reopening pooled connections) while the SQLite file is read-only
+       "VALVE_HEALTH_WORKER_HEARTBEAT_S": "0.2"}
 BOUND_S = 10.0  # no request may take longer, database or not
 BATCH = 30
 
