@@ -86,16 +86,21 @@ def test_failed_surrogate_of_a_model_no_valve_uses_does_not_count(client, db):
 
 
 def test_schema_behind_head_is_503_and_names_the_revisions(tmp_path):
+    from alembic.script import ScriptDirectory
+
+    from app.db.migrate import alembic_config
+
     url = f"sqlite:///{tmp_path / 'old.db'}"
-    upgrade(url, "0005")
+    previous = ScriptDirectory.from_config(alembic_config(url)).get_revision(head_revision()).down_revision
+    upgrade(url, previous)  # the schema of the version before
     with TestClient(create_app(Settings(database_url=url))) as c:
         body = c.get("/readyz").json()
     assert body["failing"] == ["schema", "surrogates", "worker"]
     assert body["checks"]["schema"] == {
-        "ok": False, "revision": "0005", "head": head_revision(),
-        "reason": f"the database is at revision 0005, this version needs {head_revision()}; "
+        "ok": False, "revision": previous, "head": head_revision(),
+        "reason": f"the database is at revision {previous}, this version needs {head_revision()}; "
                   "run `valve-health migrate`"}
-    assert body["reason"].startswith("schema: the database is at revision 0005")
+    assert body["reason"].startswith(f"schema: the database is at revision {previous}")
 
 
 @pytest.mark.parametrize("url, reason", [
