@@ -106,14 +106,18 @@ def test_fleet_figures_come_from_the_database(registered, db, samples):
 
 
 def test_websocket_clients_and_pool_gauges(registered):
+    """The gauge follows the hub's subscriptions (a real socket on each of two processes: the
+    ``serve --workers`` test)."""
     gauge = "valve_health_websocket_clients"
+    hub = registered.app.state.events
     before = value(scrape(registered), gauge)
-    with registered.websocket_connect(f"{API}/ws") as ws:
-        assert ws.receive_json()["type"] == "hello"
-        with registered.websocket_connect(f"{API}/ws?valve_id=v1") as ws2:
-            assert ws2.receive_json()["type"] == "hello"
-            assert value(scrape(registered), gauge) == before + 2
-        assert value(scrape(registered), gauge) == before + 1
+    first = registered.portal.call(lambda: hub.subscribe(owner="a"))
+    second = registered.portal.call(lambda: hub.subscribe(valve_id="v1", owner="b"))
+    assert value(scrape(registered), gauge) == before + 2
+    registered.portal.call(hub.unsubscribe, second)
+    registered.portal.call(hub.unsubscribe, second)  # twice: counted once
+    assert value(scrape(registered), gauge) == before + 1
+    registered.portal.call(hub.unsubscribe, first)
     m = scrape(registered)
     assert value(m, gauge) == before
     assert value(m, "valve_health_database_connections_open") >= 1
