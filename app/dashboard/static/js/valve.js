@@ -219,6 +219,7 @@ function onPrognosis(message) {
   const p = message.prognosis;
   if (valve && p.life !== undefined && p.life !== valve.life) { // replaced or repaired: a new life
     valve.life = p.life;
+    if (p.ne107) valve.ne107 = p.ne107;
     snapshots = [];
     reload().catch(showError);
     return;
