@@ -166,6 +166,10 @@ class Settings(BaseSettings):
     # how often the worker prunes, and how many raw batches one pruning transaction deletes
     prune_interval_s: float = Field(3600.0, gt=0)
     prune_max_batches: int = Field(1000, ge=1)
+    # re-estimation after a model change: stored batches replayed per checkpoint, and how long a
+    # replay may go without checkpointing before another worker takes it over
+    replay_chunk_batches: int = Field(200, ge=1, le=100_000)
+    replay_lease_s: float = Field(300.0, gt=0)
 
     # while the database is down, locked or read-only, requests answer 503 with this Retry-After
     database_retry_after_s: int = Field(5, ge=1, le=3600)

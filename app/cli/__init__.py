@@ -1,5 +1,5 @@
-"""The ``valve-health`` command line: one module per subcommand (serve, worker, migrate, prune, demo,
-evaluate, warmup, probe), each with a ``register(subparsers)``. A misconfiguration is one line on stderr and
+"""The ``valve-health`` command line: one module per subcommand (serve, worker, migrate, prune, replay,
+demo, evaluate, warmup, probe), each with a ``register(subparsers)``. A misconfiguration is one line on stderr and
 exit status 2, never a traceback."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import sys
 
 from pydantic import ValidationError
 
-from app.cli import demo, evaluate, migrate, probe, prune, serve, warmup, worker
+from app.cli import demo, evaluate, migrate, probe, prune, replay, serve, warmup, worker
 from app.cli.startup_checks import ConfigurationError, unknown_variables_line
 
 
@@ -25,7 +25,7 @@ class OneLineParser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="valve-health", description="Prognostics service for rotary valve actuators.")
     sub = parser.add_subparsers(dest="command", required=True)
-    for command in (serve, worker, migrate, prune, demo, evaluate, warmup, probe):
+    for command in (serve, worker, migrate, prune, replay, demo, evaluate, warmup, probe):
         command.register(sub)
     return parser
 

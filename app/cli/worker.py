@@ -11,6 +11,7 @@ from app.cli.startup_checks import check_database, load_settings
 
 def cmd_worker(args: argparse.Namespace) -> int:
     from app.db.engine import Database
+    from app.services.replay import ReplayPolicy
     from app.services.retention import RetentionPolicy
     from app.worker import run_forever
     from app.worker.webhook_delivery import DeliveryPolicy
@@ -27,7 +28,7 @@ def cmd_worker(args: argparse.Namespace) -> int:
     try:
         run_forever(db, stop=stop, poll_s=args.poll_s or settings.worker_poll_s,
                     lease_s=settings.job_lease_s, max_attempts=settings.job_max_attempts,
-                    retention=RetentionPolicy.from_settings(settings),
+                    retention=RetentionPolicy.from_settings(settings), replay=ReplayPolicy.from_settings(settings),
                     webhooks=DeliveryPolicy.from_settings(settings), heartbeat_s=settings.worker_heartbeat_s)
     finally:
         db.dispose()

@@ -3,6 +3,7 @@
 from app.models.alarm import Alarm, AlarmTransition
 from app.models.job import RefitJob
 from app.models.maintenance import MaintenanceEvent, ValveLife
+from app.models.replay import ValveReplay
 from app.models.telemetry import PrognosisSnapshot, TelemetryBatch, TelemetryRollup
 from app.models.valve import Valve
 from app.models.valve_model import Surrogate, ValveModel
@@ -10,5 +11,5 @@ from app.models.webhook import Webhook, WebhookDelivery
 from app.models.worker_heartbeat import WorkerHeartbeat
 
 __all__ = ["Alarm", "AlarmTransition", "MaintenanceEvent", "PrognosisSnapshot", "RefitJob", "Surrogate",
-           "TelemetryBatch", "TelemetryRollup", "Valve", "ValveLife", "ValveModel", "Webhook", "WebhookDelivery",
-           "WorkerHeartbeat"]
+           "TelemetryBatch", "TelemetryRollup", "Valve", "ValveLife", "ValveModel", "ValveReplay", "Webhook",
+           "WebhookDelivery", "WorkerHeartbeat"]

@@ -1,12 +1,12 @@
 """The storage form of sample columns (packed float64) and a valve's raw samples decoded from its
-telemetry batches (the recent ones, or those of given batches)."""
+telemetry batches (the recent ones, those of given batches, or batch by batch for a replay)."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 
 import numpy as np
-from sqlalchemy import select
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from app.models import TelemetryBatch
@@ -42,6 +42,37 @@ def of_batches(session: Session, ids: Sequence[int]) -> tuple[np.ndarray, np.nda
         .where(TelemetryBatch.id.in_(list(ids))).order_by(TelemetryBatch.t0)
     ).all()
     return _decode(rows)
+
+
+def batches_after(session: Session, valve_id: str, *, after_t: float | None,
+                  limit: int) -> list[tuple[float, np.ndarray, np.ndarray, np.ndarray]]:
+    """The valve's next ``limit`` stored batches starting after ``after_t`` (all when None), in
+    time order, each as (t1, t_s, command_ma, position_deg)."""
+    b = TelemetryBatch.__table__.c
+    stmt = select(b.t1, b.t_s, b.command_ma, b.position_deg).where(b.valve_id == valve_id)
+    if after_t is not None:
+        stmt = stmt.where(b.t0 > after_t)
+    rows = session.execute(stmt.order_by(b.t0).limit(limit)).all()
+    return [(float(r.t1), unpack(r.t_s), unpack(r.command_ma), unpack(r.position_deg)) for r in rows]
+
+
+def first_t0(session: Session, valve_id: str, *, after_t: float | None) -> float | None:
+    """Where the valve's first stored batch starting after ``after_t`` (all when None) starts."""
+    b = TelemetryBatch.__table__.c
+    stmt = select(func.min(b.t0)).where(b.valve_id == valve_id)
+    if after_t is not None:
+        stmt = stmt.where(b.t0 > after_t)
+    return session.scalar(stmt)
+
+
+def count_after(session: Session, valve_id: str, *, after_t: float | None) -> tuple[int, int]:
+    """(batches, samples) stored for the valve starting after ``after_t`` (all when None)."""
+    b = TelemetryBatch.__table__.c
+    stmt = select(func.count(), func.coalesce(func.sum(b.n), 0)).where(b.valve_id == valve_id)
+    if after_t is not None:
+        stmt = stmt.where(b.t0 > after_t)
+    batches, samples = session.execute(stmt).one()
+    return int(batches), int(samples)
 
 
 def _decode(rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -42,6 +42,13 @@ def latest_prognosis(session: Session, valve_id: str) -> Row | None:
     return rows[0] if rows else None
 
 
+def lives_with_estimate(session: Session, model_id: str) -> list[tuple[str, int]]:
+    """(valve_id, life) of the model's valves whose current life has an estimate, in id order."""
+    return [(r.valve_id, r.life) for r in session.execute(
+        select(Valve.valve_id, Valve.life).where(Valve.model_id == model_id, Valve.samples > 0)
+        .order_by(Valve.valve_id))]
+
+
 def ids_after(session: Session, after: str | None, *, limit: int) -> list[str]:
     """The next ``limit`` valve ids after ``after`` (all from the start when None), in id order."""
     stmt = select(Valve.valve_id).order_by(Valve.valve_id).limit(limit)

@@ -5,6 +5,7 @@ that rest on draws which never reach end of life are sent as null, with the reas
 from __future__ import annotations
 
 import math
+from datetime import datetime
 from typing import Any
 
 from prognostics import Prognosis as LibraryPrognosis
@@ -121,7 +122,10 @@ class Prognosis(BaseModel):
     model_config = ConfigDict(extra="allow")
 
     valve_id: str
-    model_version: int
+    model_version: int = Field(description="the valve model's version that filtered the latest batch")
+    estimate_model_version: int | None = Field(None, description=(
+        "the oldest model version under which any sample of this life's estimate was filtered: below "
+        "model_version, the estimate still mixes versions until a replay re-estimates it"))
     surrogate_version: int | None = Field(
         None, description="model version whose surrogate produced the RUL; null: direct simulation")
     life: int = Field(1, description="the valve's life this prognosis belongs to (1 for the first)")
@@ -160,6 +164,31 @@ class Prognosis(BaseModel):
     wear_trend_slope: float | None = Field(
         None, description="learned change of the wear rate with friction, dw_b/db (0: constant wear rate, eq. 26)")
     ne107: Ne107 | None = Field(None, description="NAMUR NE 107 status (as of the batch; GET adds stale telemetry)")
+
+
+class ReplayStatus(BaseModel):
+    """Where the re-estimation of a valve's current life under a new model version stands."""
+
+    id: int
+    state: str = Field(description="queued | running | done | refused | superseded | failed")
+    model_version: int = Field(description="the model version the life is replayed under")
+    reason: str = Field(description="model_change (the worker, after the version's surrogate was ready) "
+                                    "| request (POST /valves/{id}/replay or valve-health replay)")
+    batches_done: int = Field(description="stored batches replayed so far")
+    batches_total: int | None = Field(description="the life's stored batches when last counted (live batches "
+                                                  "keep arriving until the swap)")
+    progress: float | None = Field(description="batches_done / batches_total, 0-1")
+    message: str | None = Field(description="why it was refused, superseded or failed")
+    created_at: datetime
+    finished_at: datetime | None
+
+
+class LatestPrognosis(Prognosis):
+    """The latest prognosis (``GET /valves/{id}/prognosis``): with where a replay of its life stands."""
+
+    replay: ReplayStatus | None = Field(description=(
+        "the latest re-estimation of this life under a new model version (null: none); "
+        "GET /valves/{id}/replay shows the job"))
 
 
 class UsageRateOut(BaseModel):

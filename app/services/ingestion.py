@@ -124,6 +124,53 @@ def _attach_models(session: Session, valves: dict[str, _Valve]) -> None:
         v.rules = StatusRules.from_overrides(model.status_rules)
 
 
+def _estimate_model_version(v: _Valve) -> int:
+    """The oldest model version under which any sample of the valve's estimate was filtered: that
+    of the life's estimate so far (documents written before it was recorded: their model
+    version), else the version filtering the life's first batch now."""
+    if v.estimate is None or not v.prognosis:
+        return v.model_version
+    return int(v.prognosis.get("estimate_model_version", v.prognosis["model_version"]))
+
+
+def advance_rate(rate: UsageRate | None, *, t0: float, usage_before_s: float, t1: float,
+                 usage_s: float) -> UsageRate:
+    """The life's usage-rate statistics after one batch from ``t0`` to ``t1``."""
+    return (rate or UsageRate.start(t0, usage_before_s)).advance(t1, usage_s)
+
+
+def prognosis_record(*, valve_id: str, life: int, model_version: int, estimate_model_version: int,
+                     surrogate_version: int | None, tuning: FilterTuning, rate: UsageRate | None,
+                     usage_before_s: float, estimate: ValveEstimate, prognosis: Any, t0: float,
+                     t1: float) -> tuple[UsageRate, dict[str, Any]]:
+    """The usage rate and the stored prognosis document after one batch (t0..t1) whose filtering
+    left ``estimate`` and whose prediction is ``prognosis``."""
+    document = prognosis_document(prognosis, rul_cap_s=tuning.rul_cap_s)
+    usage_s = float(estimate.usage_time_s)
+    rate = advance_rate(rate, t0=t0, usage_before_s=usage_before_s, t1=t1, usage_s=usage_s)
+    return rate, {
+        "valve_id": valve_id, "model_version": model_version, "estimate_model_version": estimate_model_version,
+        "surrogate_version": surrogate_version, "life": life, **document,
+        **calendar_projection(rate, last_t=t1, usage_s=usage_s, rul_s=document["rul_s"]),
+    }
+
+
+def snapshot_row(*, valve_id: str, estimate: ValveEstimate, prognosis: dict[str, Any], now: datetime) -> dict[str, Any]:
+    """The prognosis snapshot row of a valve's new ``prognosis`` (a ``prognosis_record``)."""
+    return {"valve_id": valve_id, "last_t": prognosis["last_t"], "usage_time_s": float(estimate.usage_time_s),
+            "samples": int(estimate.samples), "model_version": prognosis["model_version"],
+            "life": prognosis["life"], "rul_p50_s": (prognosis.get("rul_s") or {}).get("p50"),
+            "prognosis": prognosis, "created_at": now}
+
+
+def estimate_columns(*, estimate: ValveEstimate, prognosis: dict[str, Any], rate: UsageRate) -> dict[str, Any]:
+    """The valve columns that follow from a new estimate and its prognosis (``valves_repo.save_states``)."""
+    return {"estimate": estimate.to_dict(), "samples": int(estimate.samples),
+            "usage_time_s": float(estimate.usage_time_s), "prognosis": prognosis,
+            "model_version": prognosis["model_version"], "usage_rate": rate.to_dict(),
+            "usage_rate_high": prognosis["usage_rate"]["high"], **summary_columns(prognosis)}
+
+
 def _reject(batch: ParsedBatch, item: tuple) -> None:
     """Re-run one batch alone to raise its filter error as InvalidInput naming the batch."""
     try:
@@ -165,14 +212,11 @@ def _filter_and_predict(valves: dict[str, _Valve], executor: Executor | None) ->
                 result, prognosis = predicted[id(v)]
                 usage_before_s = float(current[id(v)].usage_time_s)
                 estimate = current[id(v)] = result.estimate
-                document = prognosis_document(prognosis, rul_cap_s=v.tuning.rul_cap_s)
-                usage_s, last_t = float(result.estimate.usage_time_s), float(batch.t_s[-1])
-                v.rate = (v.rate or UsageRate.start(float(batch.t_s[0]), usage_before_s)).advance(last_t, usage_s)
-                document = {
-                    "valve_id": v.row.valve_id, "model_version": v.model_version,
-                    "surrogate_version": v.surrogate_version, "life": v.row.life, **document,
-                    **calendar_projection(v.rate, last_t=last_t, usage_s=usage_s, rul_s=document["rul_s"]),
-                }
+                v.rate, document = prognosis_record(
+                    valve_id=v.row.valve_id, life=v.row.life, model_version=v.model_version,
+                    estimate_model_version=_estimate_model_version(v), surrogate_version=v.surrogate_version,
+                    tuning=v.tuning, rate=v.rate, usage_before_s=usage_before_s, estimate=result.estimate,
+                    prognosis=prognosis, t0=float(batch.t_s[0]), t1=float(batch.t_s[-1]))
             check = check_travel(v.travel, *arrays[id(v)], v.params.deadband, v.rules)
             v.travel = check.state
             status = classify(Observation(document, check, batch.loop_faults), v.rules)
@@ -202,13 +246,7 @@ def _rows(plan: Plan, valves: dict[str, _Valve], now: datetime) -> tuple[list, l
             "position_deg": pack(b.position_deg), "model_version": v.model_version, "received_at": now,
         })
         if estimate is not None and prognosis is not None:
-            snapshot_rows.append({
-                "valve_id": b.valve_id, "last_t": float(b.t_s[-1]),
-                "usage_time_s": float(estimate.usage_time_s),
-                "samples": int(estimate.samples), "model_version": v.model_version, "life": v.row.life,
-                "rul_p50_s": (prognosis.get("rul_s") or {}).get("p50"), "prognosis": prognosis,
-                "created_at": now,
-            })
+            snapshot_rows.append(snapshot_row(valve_id=b.valve_id, estimate=estimate, prognosis=prognosis, now=now))
         results.append({"valve_id": b.valve_id, "batch_id": b.batch_id, "accepted": b.n,
                         "duplicate": False, "prognosis": prognosis})
     return results, batch_rows, snapshot_rows
@@ -228,11 +266,7 @@ def _valve_state_rows(valves: dict[str, _Valve], now: datetime) -> list[list[dic
         if v.estimate is None or v.prognosis is None:
             without.append(row)
             continue
-        with_estimate.append({
-            **row, "estimate": v.estimate.to_dict(), "samples": int(v.estimate.samples),
-            "usage_time_s": float(v.estimate.usage_time_s), "prognosis": v.prognosis,
-            "model_version": v.prognosis["model_version"], "usage_rate": v.rate.to_dict(),
-            "usage_rate_high": v.prognosis["usage_rate"]["high"], **summary_columns(v.prognosis)})
+        with_estimate.append({**row, **estimate_columns(estimate=v.estimate, prognosis=v.prognosis, rate=v.rate)})
     return [rows for rows in (with_estimate, without) if rows]
 
 

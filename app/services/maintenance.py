@@ -18,6 +18,7 @@ from app.errors import Conflict, InvalidInput, NotFound
 from app.models.maintenance import NEW_LIFE_KINDS
 from app.models.types import utcnow
 from app.repositories import maintenance as maintenance_repo
+from app.repositories import replays as replays_repo
 from app.repositories import valve_models as models_repo
 from app.repositories import valves as valves_repo
 from app.services import model_objects
@@ -108,6 +109,8 @@ def record_event(db: Database, *, valve_id: str, kind: str, t: float, note: str 
         maintenance_repo.add_life(session, valve_id=valve_id, life=valve.life, model_id=valve.model_id, started_t=t,
                                   start_friction=(start or {}).get("friction"),
                                   start_wear_rate=(start or {}).get("wear_rate"))
+        replays_repo.supersede_active(session, [valve_id], message=(
+            f"a {kind} event started life {valve.life}, which is estimated afresh"))
         session.flush()
         view = _event_view(event, valve.life)
         enqueue(session, "maintenance.recorded", view)

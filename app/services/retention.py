@@ -2,7 +2,8 @@
 per-minute rollups (``prognostics.minute_rollup``), in bounded transactions, one valve at a time.
 
 What is never dropped: a batch the valve has not processed (its last sample after the valve's
-``last_t``) and the valve's last batch.
+``last_t``), a batch an active replay has not read yet (app/services/replay.py) and the valve's
+last batch.
 Minutes are only rolled up whole: a batch that shares a minute with a kept batch is kept too,
 so every minute is either all rollup or all raw, and raw samples start where rollups end.
 """
@@ -18,6 +19,7 @@ from sqlalchemy.orm import Session
 
 from app.db.engine import Database
 from app.models.types import utcnow
+from app.repositories import replays as replays_repo
 from app.repositories import rollups as rollups_repo
 from app.repositories import samples as samples_repo
 from app.repositories import telemetry as telemetry_repo
@@ -94,8 +96,8 @@ def _prune_valve_step(session: Session, valve_id: str, *, cutoff: datetime,
     limit = max_batches + 1
     while True:
         batches = telemetry_repo.oldest_batches(session, valve_id, limit=limit)
-        k = _droppable(batches, cutoff=cutoff, last_t=valve.last_t, replayed_until=None,
-                       max_batches=max_batches)
+        k = _droppable(batches, cutoff=cutoff, last_t=valve.last_t,
+                       replayed_until=replays_repo.replayed_until(session, valve_id), max_batches=max_batches)
         if k or len(batches) < limit:
             break
         limit *= 2  # no whole minute within the window: it may end further on

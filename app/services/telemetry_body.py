@@ -79,10 +79,15 @@ class ParsedBatch:
         return 0 if self.in_loop_band is None else int(self.n - np.count_nonzero(self.in_loop_band))
 
 
-def _loop_band(command_ma: np.ndarray, limits: TelemetryLimits) -> np.ndarray | None:
-    """The NE 43 mask of a batch's commands, None when every sample is inside the band."""
-    inside = (command_ma >= limits.loop_fault_ma_low) & (command_ma <= limits.loop_fault_ma_high)
+def loop_band(command_ma: np.ndarray, *, low_ma: float, high_ma: float) -> np.ndarray | None:
+    """The NE 43 mask of a batch's commands (inside [low_ma, high_ma]), None when every sample is
+    inside the band."""
+    inside = (command_ma >= low_ma) & (command_ma <= high_ma)
     return None if inside.all() else inside
+
+
+def _loop_band(command_ma: np.ndarray, limits: TelemetryLimits) -> np.ndarray | None:
+    return loop_band(command_ma, low_ma=limits.loop_fault_ma_low, high_ma=limits.loop_fault_ma_high)
 
 
 def _loads(body: bytes) -> Any:

@@ -15,6 +15,7 @@ from app.models import ValveModel
 from app.models.types import utcnow
 from app.repositories import jobs as jobs_repo
 from app.repositories import valve_models as models_repo
+from app.services import replay as replay_service
 from app.services.ne107 import StatusRules
 
 _PARAM_FIELDS = tuple(f.name for f in dataclasses.fields(ValveParams))
@@ -108,6 +109,7 @@ def put_model(db: Database, *, model_id: str, physics: dict[str, Any],
                     fit=previous.fit, coefficients=previous.coefficients, domain=previous.domain,
                     max_rel_error=previous.max_rel_error, rms_rel_error=previous.rms_rel_error,
                     message=f"reused from version {previous.model_version} (tuning change only)")
+                replay_service.enqueue_for_model(session, model_id=model_id, model_version=model.version)
             else:
                 models_repo.add_surrogate(session, model_id=model_id, model_version=model.version)
                 jobs_repo.supersede_queued(session, model_id, below_version=model.version)

@@ -12,9 +12,11 @@ from app.db.engine import Database
 from app.errors import Conflict, InvalidInput, NotFound
 from app.models.types import utcnow
 from app.repositories import maintenance as maintenance_repo
+from app.repositories import replays as replays_repo
 from app.repositories import telemetry as telemetry_repo
 from app.repositories import valve_models as models_repo
 from app.repositories import valves as valves_repo
+from app.services import replay as replay_service
 from app.services.alarms import clear_all as clear_all_alarms
 from app.services.ne107 import CHECK_FUNCTION_RANK, RANK, with_staleness
 from app.services.prognosis_summary import summary_from_row
@@ -78,6 +80,7 @@ def reset_valve(db: Database, *, valve_id: str) -> dict[str, Any]:
             raise NotFound(f"valve {valve_id!r} is not registered", loc=("path", "valve_id"))
         batches, snapshots = telemetry_repo.delete_valve_history(session, valve_id)
         clear_all_alarms(session, valve, note="the valve was reset")
+        replays_repo.supersede_active(session, [valve_id], message="the valve was reset: its telemetry starts over")
         valves_repo.clear_state(valve)
         session.flush()
         return {"valve": _view(valve), "deleted_batches": batches, "deleted_snapshots": snapshots}
@@ -95,14 +98,17 @@ def list_valves(db: Database, *, site: str | None, sort: str, limit: int, offset
 
 
 def get_prognosis(db: Database, *, valve_id: str) -> dict[str, Any]:
+    """The latest prognosis, with where the re-estimation of its life stands (``replay``)."""
     with db.read() as session:
         row = valves_repo.latest_prognosis(session, valve_id)
+        replay = None if row is None or row.prognosis is None else replay_service.current_status(
+            session, valve_id=valve_id, life=row.prognosis.get("life", 1))
     if row is None:
         raise NotFound(f"valve {valve_id!r} is not registered", loc=("path", "valve_id"))
     if row.prognosis is None:
         raise NotFound(f"valve {valve_id!r} has no prognosis yet: no telemetry accepted",
                        loc=("path", "valve_id"), type_="no_prognosis")
-    return {**row.prognosis, "ne107": ne107_now(row)}
+    return {**row.prognosis, "ne107": ne107_now(row), "replay": replay}
 
 
 def history(db: Database, *, valve_id: str, since: float | None, limit: int,

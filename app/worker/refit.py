@@ -5,7 +5,9 @@ mark the version ready or failed.
 A job whose worker died (its lease ran out) is claimed again by the next worker; one started
 ``max_attempts`` times without finishing is marked failed instead of killing workers for ever.
 Until a version's fit is ready, prognoses keep using the newest ready surrogate of the model.
-The same loop prunes raw telemetry past its retention period (app/services/retention.py).
+The same loop prunes raw telemetry past its retention period (app/services/retention.py) and,
+when no fit is waiting, replays valves under the model versions whose fits are ready
+(app/services/replay.py).
 """
 
 from __future__ import annotations
@@ -23,6 +25,8 @@ from prognostics import PrognosticsError, SurrogateFit, ValveParams, fit_surroga
 from app.db.engine import Database
 from app.repositories import jobs as jobs_repo
 from app.repositories import valve_models as models_repo
+from app.services import replay as replay_service
+from app.services.replay import ReplayPolicy
 from app.services.alarms import raise_stale_alarms
 from app.services.retention import RetentionPolicy, prune
 from app.worker.heartbeat import Heartbeat
@@ -120,6 +124,11 @@ def run_once(db: Database, *, worker_id: str | None = None, lease_s: float = 180
             log.warning("refit job %s: lease lost to another worker; result of this fit dropped", job_id)
             return job_id
         models_repo.set_surrogate_status(session, surrogate_id, status, **fields)
+        replays = 0
+        if status == "ready":  # the valves estimated under older versions are replayed under this one
+            replays = replay_service.enqueue_for_model(session, model_id=model_id, model_version=version)
+    if replays:
+        log.info("model %s version %s: %d valves queued for replay", model_id, version, replays)
     log.info("refit job %s: model %s version %s %s (%s)", job_id, model_id, version, status, fields["message"])
     return job_id
 
@@ -145,15 +154,25 @@ def _raise_stale(db: Database) -> None:
         log.info("raised %d stale-telemetry alarms", raised)
 
 
+def _replay(db: Database, worker_id: str, policy: ReplayPolicy, stop: threading.Event) -> int | None:
+    try:
+        return replay_service.run_next(db, worker_id=worker_id, policy=policy, stop=stop)
+    except Exception:  # a database hiccup: the checkpoint and the lease recover the replay
+        log.exception("replay failed")
+        return None
+
+
 def run_forever(db: Database, *, stop: threading.Event, poll_s: float = 1.0, lease_s: float = 1800.0,
                 max_attempts: int = 3, worker_id: str | None = None, fit: FitFunction = fit_surrogate,
                 retention: RetentionPolicy | None = None, webhooks: DeliveryPolicy | None = None,
-                heartbeat_s: float = 10.0) -> None:
+                heartbeat_s: float = 10.0, replay: ReplayPolicy | None = None) -> None:
     """Poll until ``stop`` is set; drains the queue before sleeping. With ``retention``, prunes
     raw telemetry at start and every ``retention.interval_s`` between jobs; raises stale-telemetry
     alarms every ``STALE_SCAN_S``. With ``webhooks``, delivers the webhook outbox in a thread of
     its own meanwhile. Writes the worker's heartbeat row every ``heartbeat_s`` meanwhile
-    (app/worker/heartbeat.py)."""
+    (app/worker/heartbeat.py). Replays (``replay``, the default policy when None) run when no fit
+    is queued."""
+    replay = replay or ReplayPolicy()
     worker_id = worker_id or default_worker_id()
     log.info("refit worker %s started", worker_id)
     delivery = DeliveryThread(db, webhooks, stop=stop, worker_id=worker_id) if webhooks is not None else None
@@ -161,14 +180,14 @@ def run_forever(db: Database, *, stop: threading.Event, poll_s: float = 1.0, lea
         delivery.start()
     with Heartbeat(db, worker_id, heartbeat_s):
         _poll(db, stop=stop, poll_s=poll_s, lease_s=lease_s, max_attempts=max_attempts, worker_id=worker_id,
-              fit=fit, retention=retention)
+              fit=fit, retention=retention, replay=replay)
     if delivery is not None:
         delivery.join()
     log.info("refit worker %s stopped", worker_id)
 
 
 def _poll(db: Database, *, stop: threading.Event, poll_s: float, lease_s: float, max_attempts: int,
-          worker_id: str, fit: FitFunction, retention: RetentionPolicy | None) -> None:
+          worker_id: str, fit: FitFunction, retention: RetentionPolicy | None, replay: ReplayPolicy) -> None:
     next_prune = next_stale = time.monotonic()
     while not stop.is_set():
         if time.monotonic() >= next_stale:
@@ -183,6 +202,8 @@ def _poll(db: Database, *, stop: threading.Event, poll_s: float, lease_s: float,
             log.exception("refit worker iteration failed")
             job_id = None
         if job_id is None:
+            job_id = _replay(db, worker_id, replay, stop)
+        if job_id is None:
             stop.wait(poll_s)
 
 
@@ -191,20 +212,21 @@ class WorkerThread:
 
     def __init__(self, db: Database, *, poll_s: float, lease_s: float, max_attempts: int = 3,
                  retention: RetentionPolicy | None = None, webhooks: DeliveryPolicy | None = None,
-                 heartbeat_s: float = 10.0) -> None:
+                 heartbeat_s: float = 10.0, replay: ReplayPolicy | None = None) -> None:
         self._stop = threading.Event()
         self._thread = threading.Thread(
             target=run_forever, name="refit-worker", daemon=True,
             kwargs={"db": db, "stop": self._stop, "poll_s": poll_s, "lease_s": lease_s,
                     "max_attempts": max_attempts, "retention": retention, "webhooks": webhooks,
-                    "heartbeat_s": heartbeat_s})
+                    "heartbeat_s": heartbeat_s, "replay": replay})
 
     @classmethod
     def from_settings(cls, db: Database, settings) -> "WorkerThread":
-        """The worker with the poll, lease, retention, webhook and heartbeat settings."""
+        """The worker with the poll, lease, retention, webhook, heartbeat and replay settings."""
         return cls(db, poll_s=settings.worker_poll_s, lease_s=settings.job_lease_s,
                    max_attempts=settings.job_max_attempts, retention=RetentionPolicy.from_settings(settings),
-                   webhooks=DeliveryPolicy.from_settings(settings), heartbeat_s=settings.worker_heartbeat_s)
+                   webhooks=DeliveryPolicy.from_settings(settings), heartbeat_s=settings.worker_heartbeat_s,
+                   replay=ReplayPolicy.from_settings(settings))
 
     def start(self) -> None:
         self._thread.start()

@@ -1,4 +1,4 @@
-"""``/valves``: registration, fleet listing, latest prognosis and history."""
+"""``/valves``: registration, fleet listing, latest prognosis, history, events and replays."""
 
 from __future__ import annotations
 
@@ -12,9 +12,11 @@ from app.api.strict_json_route import StrictJSONRoute
 from app.schemas.identifiers import ID_PATTERN, MAX_OFFSET, TEXT_PATTERN
 from app.schemas.maintenance import EventIn, EventOut, EventPage
 from app.schemas.ne107 import Ne107Category
-from app.schemas.prognosis import History, Prognosis
+from app.schemas.prognosis import History, LatestPrognosis
+from app.schemas.replay import ReplayOut
 from app.schemas.valve import ValveIn, ValveOut, ValvePage, ValveReset
 from app.services import maintenance as maintenance_service
+from app.services import replay as replay_service
 from app.services import valves as service
 
 router = APIRouter(prefix="/valves", tags=["valves"], route_class=StrictJSONRoute)
@@ -64,7 +66,7 @@ def reset_valve(valve_id: ValveId, _: AdminAccess, db: DbDep) -> dict:
     return service.reset_valve(db, valve_id=valve_id)
 
 
-@router.get("/{valve_id}/prognosis", response_model=Prognosis,
+@router.get("/{valve_id}/prognosis", response_model=LatestPrognosis,
             responses=error_responses(404, what={404: "the valve is not registered, or has no prognosis yet"}))
 def get_prognosis(valve_id: ValveId, _: ReadAccess, db: DbDep) -> dict:
     return service.get_prognosis(db, valve_id=valve_id)
@@ -95,3 +97,22 @@ def post_event(valve_id: ValveId, body: EventIn, _: AdminAccess, db: DbDep) -> d
 @router.get("/{valve_id}/events", response_model=EventPage, responses=NOT_REGISTERED)
 def get_events(valve_id: ValveId, _: ReadAccess, db: DbDep) -> dict:
     return maintenance_service.list_events(db, valve_id=valve_id)
+
+
+@router.post("/{valve_id}/replay", response_model=ReplayOut, status_code=status.HTTP_202_ACCEPTED,
+             responses=error_responses(404, 409, what={
+                 404: "the valve is not registered",
+                 409: "nothing to replay (no telemetry in the current life), or raw samples of the life were "
+                      "pruned by retention"}))
+def post_replay(valve_id: ValveId, _: AdminAccess, db: DbDep) -> dict:
+    """Re-estimate the valve's current life from its stored telemetry under its model's current
+    version, in the background (the worker); a replay already queued or running under that
+    version is returned as is."""
+    view, _created = replay_service.request_replay(db, valve_id=valve_id)
+    return view
+
+
+@router.get("/{valve_id}/replay", response_model=ReplayOut,
+            responses=error_responses(404, what={404: "the valve is not registered, or was never replayed"}))
+def get_replay(valve_id: ValveId, _: ReadAccess, db: DbDep) -> dict:
+    return replay_service.get_replay(db, valve_id=valve_id)

@@ -49,6 +49,7 @@ def test_fleet_prognoses_in_full_lowest_rul_first(registered, samples):
     ids = [item["valve_id"] for item in page["items"]]
     assert ids[-1] == "v3" and page["items"][-1]["prognosis"] is None  # no prognosis: last
     full = client.get(f"{API}/valves/v1/prognosis").json()
+    assert full.pop("replay") is None  # only the latest prognosis says where a replay stands
     assert next(i for i in page["items"] if i["valve_id"] == "v1")["prognosis"] == full
     south = client.get(f"{API}/prognoses", params={"site": "south"}).json()
     assert {i["valve_id"] for i in south["items"]} == {"v2", "v3"}

@@ -39,7 +39,9 @@ def test_prognosis_before_and_after_data(registered, samples):
     assert response.status_code == 404 and response.json()["type"] == "no_prognosis"
     assert registered.get(f"{API}/valves/ghost/prognosis").status_code == 404
     posted = registered.post(f"{API}/valves/v1/telemetry", json=samples.slice(0, 200).body()).json()
-    assert registered.get(f"{API}/valves/v1/prognosis").json() == posted["prognosis"]
+    got = registered.get(f"{API}/valves/v1/prognosis").json()
+    assert got.pop("replay") is None  # only the latest prognosis says where a replay stands
+    assert got == posted["prognosis"]
 
 
 @pytest.fixture

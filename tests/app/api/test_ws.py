@@ -111,6 +111,7 @@ def test_prognosis_pushed_after_post(fleet, samples):
         result = _post(fleet, samples, 0, 100)  # its response comes after the commit
         message = _recv(ws)  # within PUSH_WITHIN_S of it
         prognosis = httpx.get(f"{fleet.url}{API}/valves/v1/prognosis", headers=ADMIN).json()
+        assert prognosis.pop("replay") is None  # only the latest prognosis says where a replay stands
         assert message == {"type": "prognosis", "valve_id": "v1", "site": "north", "prognosis": prognosis}
         assert message["prognosis"] == result["prognosis"]
         _post(fleet, samples, 100, 200)  # every accepted batch, in order

@@ -19,7 +19,7 @@ from tests.app.conftest import API
 
 DISTRIBUTION_COLUMN = "valve_id"
 DISTRIBUTED = {"valves", "telemetry_batches", "prognosis_snapshots", "telemetry_rollups", "maintenance_events",
-               "valve_lives", "alarms"}
+               "valve_lives", "alarms", "valve_replays"}
 REFERENCE = {"valve_models", "surrogates", "refit_jobs", "worker_heartbeats", "webhooks"}  # small, on every node
 LOCAL = {"webhook_deliveries"}  # the webhook outbox: the worker's queue, kept on the coordinator
 # per-valve rows without the column yet: they gain valve_id before distribution (docs/operations.md)
@@ -30,7 +30,8 @@ _FILTER = re.compile(rf"\b{DISTRIBUTION_COLUMN}\b\s*(=|IN\b)", re.I)
 
 # tables whose primary key is a bare surrogate ``id``: on Citus it becomes (valve_id, id)
 # (docs/operations.md); nothing looks a row up by ``id`` alone on PostgreSQL
-REKEYED = {"telemetry_batches", "prognosis_snapshots", "telemetry_rollups", "maintenance_events", "alarms"}
+REKEYED = {"telemetry_batches", "prognosis_snapshots", "telemetry_rollups", "maintenance_events", "alarms",
+           "valve_replays"}
 
 
 def test_every_table_is_distributed_by_valve_id_or_a_reference_table():
