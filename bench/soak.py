@@ -122,7 +122,7 @@ def _hostile(index: int, valve_id: str, stream: dict, t_base: float) -> tuple[st
     cases = [
         ("invalid_json", path, b'{"t": [1, 2', ingest, 422),
         ("nan_literal", path, b'{"t": [NaN], "command_ma": [12.0], "position_deg": [45.0]}', ingest, 422),
-        ("command_out_of_band", path, orjson.dumps({**good, "command_ma": [2.5] * len(good["t"])}), ingest, 422),
+        ("command_out_of_band", path, orjson.dumps({**good, "command_ma": [25.0] * len(good["t"])}), ingest, 422),
         ("t_not_increasing", path, orjson.dumps({**good, "t": good["t"][::-1]}), ingest, 422),
         ("length_mismatch", path, orjson.dumps({**good, "position_deg": good["position_deg"][:-1]}), ingest, 422),
         ("numbers_as_strings", path, orjson.dumps({**good, "t": [str(t) for t in good["t"]]}), ingest, 422),

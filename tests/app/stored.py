@@ -37,13 +37,17 @@ def snapshots_of(session: Session, valve_id: str) -> list[PrognosisSnapshot]:
         select(PrognosisSnapshot).where(PrognosisSnapshot.valve_id == valve_id).order_by(PrognosisSnapshot.last_t)))
 
 
-def assert_stored_exactly(session: Session, valve_id: str, acknowledged: list[tuple[str, int]]) -> None:
+def assert_stored_exactly(session: Session, valve_id: str, acknowledged: list[tuple[str, int]], *,
+                          replays: int = 0) -> None:
     """The valve holds exactly the ``acknowledged`` batches ((batch_id, samples), in time order),
     each once with one prognosis snapshot, and its state counts them: nothing lost, nothing twice,
-    nothing half-written."""
+    nothing half-written. ``replays`` finished replays each add one snapshot at the last batch they
+    covered."""
     batches = batches_of(session, valve_id)
     assert [(b.batch_id, b.n) for b in batches] == acknowledged
-    assert [s.last_t for s in snapshots_of(session, valve_id)] == [b.t1 for b in batches]
+    snapshot_ts = [s.last_t for s in snapshots_of(session, valve_id)]
+    assert len(snapshot_ts) == len(batches) + replays
+    assert sorted(set(snapshot_ts)) == [b.t1 for b in batches]
     valve = session.get(Valve, valve_id)
     assert (valve.batches, valve.samples) == (len(batches), sum(n for _, n in acknowledged))
     assert valve.last_t == (batches[-1].t1 if batches else None)

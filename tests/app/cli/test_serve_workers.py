@@ -60,7 +60,10 @@ class Listener(threading.Thread):
             except Exception:
                 return
             if message["type"] == "prognosis":
-                self.seen.setdefault(message["valve_id"], []).append(message["prognosis"]["last_t"])
+                seen = self.seen.setdefault(message["valve_id"], [])
+                # a replay after the model change sends the valve's prognosis again at its last batch
+                if not seen or seen[-1] != message["prognosis"]["last_t"]:
+                    seen.append(message["prognosis"]["last_t"])
 
 
 def test_two_api_processes_and_a_worker_count_every_sample_once(postgres_url, samples, tmp_path):
@@ -116,11 +119,20 @@ def test_two_api_processes_and_a_worker_count_every_sample_once(postgres_url, sa
                 if k >= BATCHES // 2:
                     assert answer.body["prognosis"]["surrogate_version"] == 2
 
+        # the model change re-estimates every valve by a replay (one more snapshot each) once its
+        # surrogate is ready; wait for them to finish
+        deadline = time.monotonic() + 120
+        with httpx.Client(base_url=server.base_url + API, timeout=30) as c:
+            for vid in VALVES:
+                while (replay := c.get(f"/valves/{vid}/replay")).status_code != 200 or \
+                        replay.json()["state"] != "done":
+                    assert time.monotonic() < deadline, (replay.status_code, replay.text, worker.log_tail())
+                    time.sleep(0.2)
         db = Database.from_url(postgres_url)
         try:
             with db.read() as session:
                 for vid in VALVES:
-                    assert_stored_exactly(session, vid, [(b.batch_id, BATCH) for b in streams[vid]])
+                    assert_stored_exactly(session, vid, [(b.batch_id, BATCH) for b in streams[vid]], replays=1)
         finally:
             db.dispose()
 
