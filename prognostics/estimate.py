@@ -14,6 +14,7 @@ import numpy as np
 
 from prognostics.errors import TelemetryError
 from prognostics.rul import RulDistribution, Summary, WearTrend, rul_distribution, stroke_time_s
+from prognostics.strokes import StrokeState, friction_correction, update_strokes
 from prognostics.surrogate import SurrogateFit
 from prognostics.ukf import FilterState, FilterTuning, initial_filter_state, run_filter
 from prognostics.usage import (
@@ -21,7 +22,9 @@ from prognostics.usage import (
     GrowthState,
     ShareEstimate,
     UsageState,
+    current_share,
     growth_share,
+    lognormal_share,
     moving_fraction,
     update_growth,
     update_usage,
@@ -38,6 +41,8 @@ class ValveEstimate:
     # the friction's observed growth against steady full-speed motion's (prognostics.usage)
     growth: GrowthState = field(default_factory=GrowthState)
     trend: WearTrend = field(default_factory=WearTrend)
+    # full-voltage runs: the friction their steady speed gives against the filter's (prognostics.strokes)
+    strokes: StrokeState = field(default_factory=StrokeState)
     last_t: float | None = None
     last_command_ma: float | None = None
     samples: int = 0
@@ -50,7 +55,7 @@ class ValveEstimate:
 
     def to_dict(self) -> dict:
         return {"filter": self.filter.to_dict(), "usage": self.usage.to_dict(),
-                "growth": self.growth.to_dict(), "trend": self.trend.to_dict(),
+                "growth": self.growth.to_dict(), "trend": self.trend.to_dict(), "strokes": self.strokes.to_dict(),
                 "last_t": self.last_t, "last_command_ma": self.last_command_ma, "samples": self.samples,
                 "converged_usage_s": self.converged_usage_s, "reacquisitions": self.reacquisitions}
 
@@ -58,8 +63,9 @@ class ValveEstimate:
     def from_dict(cls, d: dict) -> "ValveEstimate":
         # estimates stored before the growth was tracked start recording it now
         growth = GrowthState.from_dict(d["growth"]) if "growth" in d else GrowthState()
+        strokes = StrokeState.from_dict(d["strokes"]) if "strokes" in d else StrokeState()
         return cls(filter=FilterState.from_dict(d["filter"]), usage=UsageState.from_dict(d["usage"]), growth=growth,
-                   trend=WearTrend.from_dict(d["trend"]),
+                   trend=WearTrend.from_dict(d["trend"]), strokes=strokes,
                    last_t=None if d["last_t"] is None else float(d["last_t"]),
                    last_command_ma=None if d["last_command_ma"] is None else float(d["last_command_ma"]),
                    samples=int(d["samples"]),
@@ -190,10 +196,11 @@ def _finish(work: _Work) -> IngestResult:
             speed = params.steady_speed(b[seg])
             growth = update_growth(growth, dt[seg], step[seg], w[seg] * speed * speed * dt[seg])
 
+    strokes = update_strokes(estimate.strokes, params, work.u_prev, work.t, work.theta_d, work.y, b, cum_usage, dt)
     new = ValveEstimate(
         filter=FilterState(mean=work.x, cov=work.p, log_wear_noise=float(log_rho), converged=bool(converged),
                            repairs=fs.repairs + int(repairs)),
-        usage=usage, growth=growth, trend=trend, last_t=float(work.t[-1]), last_command_ma=float(work.u[-1]),
+        usage=usage, growth=growth, trend=trend, strokes=strokes, last_t=float(work.t[-1]), last_command_ma=float(work.u[-1]),
         samples=estimate.samples + n, converged_usage_s=converged_usage_s,
         reacquisitions=estimate.reacquisitions + int(reacq))
     return IngestResult(estimate=new, omega_rad_s=omega, friction=b, wear_rate=w, friction_var=pbb,
@@ -308,17 +315,24 @@ def _set_variance(cov: np.ndarray, i: int, var: float) -> None:
         cov[i, i] = var
 
 
+def wear_memory_s(fs: FilterState, tuning: FilterTuning) -> float:
+    """Usage time over which the filter's w_b estimate stays correlated: the time its
+    controlled spread takes to build up from the random walk's noise (spread^2 / rho^2)."""
+    rho2 = math.exp(2.0 * fs.log_wear_noise)
+    return tuning.target_spread_final**2 / max(rho2, 1e-300)
+
+
 def prediction_covariance(params: ValveParams, fs: FilterState, trend: WearTrend, slope: float,
                           tuning: FilterTuning) -> np.ndarray:
-    """Covariance of (b, w_b) for prediction, (2, 2).
+    """Covariance of (b, log w_b) for prediction, (2, 2).
 
     Variance control holds w_b's spread at a set relative level to keep the filter tracking;
     that level is a tuning choice, not a measured uncertainty. Once the trend has enough
     history, w_b's variance is narrowed to how much the estimate actually wanders about the
-    trend line (floored at ``min_wear_rel_std`` of the mean), keeping the filter's correlation.
-    The friction's variance is floored at ``min_friction_rel_std``: the lumped model cannot
-    match a valve whose resistance has changed exactly, and near EOL a small bias in b is a
-    large share of the remaining life.
+    trend line (floored at ``min_wear_rel_std`` of the mean), keeping the filter's correlation;
+    the trend's uncertain slope adds its effect over the rest of the life. The friction's variance is floored at ``min_friction_rel_std``:
+    the lumped model cannot match a valve whose resistance has changed exactly, and near EOL a
+    small bias in b is a large share of the remaining life.
     """
     cov = fs.cov[2:4, 2:4].copy()
     var_b = (tuning.min_friction_rel_std * fs.mean[2]) ** 2
@@ -328,18 +342,15 @@ def prediction_covariance(params: ValveParams, fs: FilterState, trend: WearTrend
     if resid is not None:
         # The trend line averages the filter's wander over its history: its error shrinks with
         # the number of independent stretches in it, the history's usage span over the
-        # filter's memory for w_b (the time its controlled spread takes to build up from the
-        # random walk's noise: spread^2 / rho^2).
-        rho2 = math.exp(2.0 * fs.log_wear_noise)
-        memory_s = tuning.target_spread_final**2 / max(rho2, 1e-300)
-        independent = max(trend.n * tuning.trend_interval_s / memory_s, 1.0)
+        # filter's memory for w_b.
+        independent = max(trend.n * tuning.trend_interval_s / wear_memory_s(fs, tuning), 1.0)
         # the filter carries log w_b: a relative variance of w_b is a variance of log w_b
         var_log_w = max(resid / fs.wear_rate**2 / independent, tuning.min_wear_rel_std**2)
-        # the trend's slope is uncertain too: its error moves the mean rate over the rest of the
-        # life by half its effect at EOL
+        # the trend's slope is uncertain too: its error moves the mean rate over the rest of
+        # the life by half its effect at EOL
         slope_var = trend.slope_var(resid, independent)
         if slope_var is not None and slope != 0.0:
-            reach = 0.5 * max(params.eol_friction - fs.mean[2], 0.0) / fs.wear_rate
+            reach = 0.5 * math.log(max(params.eol_friction / fs.mean[2], 1.0)) / fs.wear_rate
             var_log_w += slope_var * reach * reach
         if var_log_w < cov[1, 1]:
             _set_variance(cov, 1, var_log_w)
@@ -361,22 +372,40 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
     the growth steady full-speed motion at the filter's w_b would give, is the share that
     turns eq. 26's RUL at full motion into usage time whatever the stroke pattern and the
     logger's sample period; the moving fraction is its prior until that growth has been seen.
+    Once the friction has grown by ``trend_min_span`` of its way in ln b, the share is the one
+    where the valve is now (``prognostics.usage.current_share``).
     """
     fs = estimate.filter
     fraction = moving_fraction(estimate.usage, tuning.moving_block_s)
     slope = estimate.trend.slope(params, tuning.trend_min_span) if use_trend else 0.0
+    mean_bw = fs.mean[2:4].copy()
+    b_mean = float(fs.mean[2])
+    rate = estimate.trend.rate_at(b_mean, slope) if fs.converged else None
+    use_trend_line = rate is not None and rate > 0
+    share: FractionEstimate | ShareEstimate = fraction
+    if use_trend and use_trend_line:
+        share = growth_share(estimate.growth, fraction, _friction_log_std(fs))
+        g = estimate.growth
+        now = current_share(g, tuning.trend_min_span * math.log(params.eol_friction / params.friction))
+        if now is not None and g.growth > 0.0 and g.exposure > 0.0:
+            # the share rises as a valve slows: the recency-weighted one lags it, so the
+            # prediction takes the share where the valve is now, and how far that lies from
+            # the recent average (how far the share moved lately) joins its spread as a model
+            # error of this valve's own
+            moved = math.log(now * g.exposure / g.growth)
+            share = lognormal_share(math.log(now), math.hypot(share.sigma, moved))
+        mean_bw[1] = math.log(rate)
     # the paper's prediction draws from the filter's own covariance
     cov_bw = prediction_covariance(params, fs, estimate.trend, slope, tuning) if use_trend else fs.cov[2:4, 2:4]
-    mean_bw = fs.mean[2:4].copy()
-    rate = estimate.trend.rate_at(float(fs.mean[2]), slope) if fs.converged else None
-    use_trend_line = rate is not None and rate > 0
-    share = growth_share(estimate.growth, fraction, _friction_log_std(fs)) if use_trend and use_trend_line else fraction
-    if use_trend and use_trend_line:
-        mean_bw[1] = math.log(rate)
+    correction = friction_correction(estimate.strokes) if use_trend and use_trend_line else None
+    if correction is not None:
+        # the friction full-voltage runs give: eq. 18 is exact at steady speed, the lumped
+        # model's transients are not once the resistance has grown
+        mean_bw[0] = b_mean * math.exp(correction.log_ratio)
+        _set_variance(cov_bw, 0, cov_bw[0, 0] + correction.log_ratio_var * mean_bw[0] ** 2)
     dist: RulDistribution = rul_distribution(
         params, surrogate, mean_bw, cov_bw, share, estimate.usage_time_s,
         trend_slope=slope, rul_cap_s=tuning.rul_cap_s, draws=draws)
-    b_mean = float(fs.mean[2])
     # the estimate is usable once the prediction's wear rate comes from the trend line (the
     # filter has converged and its history is long enough); before that it is served, flagged
     usable = use_trend_line

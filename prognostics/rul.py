@@ -8,10 +8,13 @@ Beyond the paper, a wear trend learned from the filter's history corrects for a 
 rate that grows with damage. With both wear modes acting, the lumped friction
 b_l = b R / R0 grows as b_l' = [w_b + w_R b^2 / K^2] b_l omega^2 (differentiate b R / R0 and use
 the quasi-steady speed of eq. 18): the resistance term enters scaled by the true friction
-squared, so the lumped rate rises as the valve wears and a constant-rate prediction is
-optimistic early in life. The trend is a straight line of the estimated w_b against the
-estimated b; the predictor integrates db/dt = (w + slope (b' - b)) b' omega_ss(b')^2 to EOL,
-which reduces exactly to eq. 26 when the slope is zero.
+squared, so the lumped rate w rises as the valve wears and a constant-rate prediction is
+optimistic early in life. Along the way dw / d ln b_l = 2 w_b (1 - w_b / w): nearly constant
+in ln b_l (it is zero for one wear mode alone and at most w / 2), while dw / db_l falls as the
+friction grows, so a line in b overstates how fast the rate keeps rising. The trend is a
+straight line of the estimated w_b against the log of the estimated b; the predictor
+integrates db/dt = (w + slope ln(b' / b)) b' omega_ss(b')^2 to EOL, which reduces exactly to
+eq. 26 when the slope is zero.
 
 Decisions: w_b is drawn through its logarithm, so every draw wears; draws whose trend stops wear
 before EOL never reach it and get RUL = rul_cap_s, counted in ``unbounded_fraction``; draws already past the threshold get
@@ -73,12 +76,12 @@ def _quasi_steady_life(b, k, r, vu, b_eol):
 
 @njit(cache=True, fastmath=FASTMATH)
 def _trend_life(b, w, slope, k, r, vu, b_eol, nodes, weights):
-    """RUL_100% when the wear rate follows w + slope (b' - b): Gauss-Legendre on [b, b_eol].
+    """RUL_100% when the wear rate follows w + slope ln(b' / b): Gauss-Legendre on [b, b_eol].
 
     inf where the rate is not positive somewhere on the way.
     """
     lo = min(b, b_eol)
-    if w <= 0.0 or w + slope * (b_eol - lo) <= 0.0:
+    if w <= 0.0 or w + slope * math.log(b_eol / lo) <= 0.0:
         return math.inf
     half = 0.5 * (b_eol - lo)
     k2 = k * k
@@ -86,7 +89,7 @@ def _trend_life(b, w, slope, k, r, vu, b_eol, nodes, weights):
     for i in range(nodes.shape[0]):
         x = lo + half * (1.0 + nodes[i])
         c = k2 + x * r  # 1 / (x omega_ss(x)^2) = (k^2 + x R)^2 / (x Vu^2 k^2)
-        acc += weights[i] * c * c / ((w + slope * (x - lo)) * x)
+        acc += weights[i] * c * c / ((w + slope * math.log(x / lo)) * x)
     return half * acc / (vu * vu * k2)
 
 
@@ -116,7 +119,7 @@ def quasi_steady_life_integral(params: ValveParams, b: np.ndarray) -> np.ndarray
 
 def trend_life_integral(params: ValveParams, b: np.ndarray, w: np.ndarray, slope: float) -> np.ndarray:
     """RUL_100% with the wear rate changing along the trend: the integral of
-    db' / ((w + slope (b' - b)) b' omega_ss(b')^2) from b to the EOL friction, shape (m,).
+    db' / ((w + slope ln(b' / b)) b' omega_ss(b')^2) from b to the EOL friction, shape (m,).
 
     Infinite where the trend's rate is not positive somewhere on the way.
     """
@@ -134,72 +137,78 @@ def wear_rate_for_life(params: ValveParams, life_motion_s: float) -> float:
 
 @dataclass(frozen=True, slots=True)
 class WearTrend:
-    """Sufficient statistics of the filter's (b, w_b) history after convergence."""
+    """Sufficient statistics of the filter's (ln b, w_b) history after convergence."""
 
     n: int = 0
-    sum_b: float = 0.0
+    sum_lb: float = 0.0  # of ln b
     sum_w: float = 0.0
-    sum_bb: float = 0.0
-    sum_bw: float = 0.0
+    sum_lblb: float = 0.0
+    sum_lbw: float = 0.0
     sum_ww: float = 0.0
     pending_s: float = 0.0  # usage time since the last recorded point
 
     def _moments(self) -> tuple[float, float, float, float, float]:
-        """(mean b, mean w, var b, var w, cov b w) of the recorded points (n > 0)."""
-        mb = self.sum_b / self.n
+        """(mean ln b, mean w, var ln b, var w, cov ln b w) of the recorded points (n > 0)."""
+        mx = self.sum_lb / self.n
         mw = self.sum_w / self.n
-        return (mb, mw, self.sum_bb / self.n - mb * mb, self.sum_ww / self.n - mw * mw,
-                self.sum_bw / self.n - mb * mw)
+        return (mx, mw, self.sum_lblb / self.n - mx * mx, self.sum_ww / self.n - mw * mw,
+                self.sum_lbw / self.n - mx * mw)
 
     def slope(self, params: ValveParams, min_span: float) -> float:
-        """d w_b / d b by least squares; 0 until the friction estimates span ``min_span`` of the
-        way from new to EOL (its uncertainty is ``slope_var``, which the predictor draws in)."""
+        """d w_b / d ln b by least squares; 0 until the friction estimates span ``min_span`` of the
+        way from new to EOL in ln b (its uncertainty is ``slope_var``, which the predictor draws in)."""
         if self.n < 20:
             return 0.0
-        _, _, var_b, var_w, cov = self._moments()
-        if var_b <= 0 or var_w <= 0:
+        _, _, var_x, var_w, cov = self._moments()
+        if var_x <= 0 or var_w <= 0:
             return 0.0
-        span = math.sqrt(12.0 * var_b)  # the range of a uniformly covered interval
-        if span < min_span * (params.eol_friction - params.friction):
+        span = math.sqrt(12.0 * var_x)  # the range of a uniformly covered interval
+        if span < min_span * math.log(params.eol_friction / params.friction):
             return 0.0
-        return cov / var_b
+        return cov / var_x
 
     def rate_at(self, b: float, slope: float) -> float | None:
         """The trend line's wear rate at friction ``b`` (None until 30 points)."""
         if self.n < 30:
             return None
-        mb, mw, _, _, _ = self._moments()
-        return mw + slope * (b - mb)
+        mx, mw, _, _, _ = self._moments()
+        return mw + slope * (math.log(b) - mx)
 
     def slope_var(self, residual_var: float, independent: float) -> float | None:
         """Variance of the slope's estimate from ``independent`` stretches of history whose
         w_b scatters by ``residual_var`` about the line (None until 30 points)."""
         if self.n < 30:
             return None
-        var_b = self._moments()[2]
-        if var_b <= 0:
+        var_x = self._moments()[2]
+        if var_x <= 0:
             return None
-        return residual_var / (independent * var_b)
+        return residual_var / (independent * var_x)
 
     def residual_wear_var(self, slope: float) -> float | None:
         """Variance of the w_b estimates about the trend line (None until 30 points)."""
         if self.n < 30:
             return None
-        _, _, var_b, var_w, cov = self._moments()
-        return max(var_w - 2.0 * slope * cov + slope * slope * var_b, 0.0)
+        _, _, var_x, var_w, cov = self._moments()
+        return max(var_w - 2.0 * slope * cov + slope * slope * var_x, 0.0)
 
     def add(self, b: np.ndarray, w: np.ndarray, pending_s: float) -> "WearTrend":
-        return WearTrend(n=self.n + int(b.size), sum_b=self.sum_b + float(b.sum()),
-                         sum_w=self.sum_w + float(w.sum()), sum_bb=self.sum_bb + float((b * b).sum()),
-                         sum_bw=self.sum_bw + float((b * w).sum()), sum_ww=self.sum_ww + float((w * w).sum()),
+        """Record points of friction ``b`` (N m s/rad) and wear rate ``w``."""
+        x = np.log(b)
+        return WearTrend(n=self.n + int(x.size), sum_lb=self.sum_lb + float(x.sum()),
+                         sum_w=self.sum_w + float(w.sum()), sum_lblb=self.sum_lblb + float((x * x).sum()),
+                         sum_lbw=self.sum_lbw + float((x * w).sum()), sum_ww=self.sum_ww + float((w * w).sum()),
                          pending_s=pending_s)
 
     def to_dict(self) -> dict:
-        return {"n": self.n, "sum_b": self.sum_b, "sum_w": self.sum_w, "sum_bb": self.sum_bb,
-                "sum_bw": self.sum_bw, "sum_ww": self.sum_ww, "pending_s": self.pending_s}
+        return {"n": self.n, "sum_lb": self.sum_lb, "sum_w": self.sum_w, "sum_lblb": self.sum_lblb,
+                "sum_lbw": self.sum_lbw, "sum_ww": self.sum_ww, "pending_s": self.pending_s}
 
     @classmethod
     def from_dict(cls, d: dict) -> "WearTrend":
+        if "sum_lb" not in d:
+            # a trend stored when the line ran against b itself: its sums cannot be turned into
+            # sums of ln b, so it starts again (the prognosis is `learning` for 30 points)
+            return cls()
         return cls(**{k: (int(v) if k == "n" else float(v)) for k, v in d.items()})
 
 

@@ -155,13 +155,24 @@ class GrowthState:
     blocks: int = 0
     block_mean: float = 0.0
     block_m2: float = 0.0
+    # the growth's curve: cumulative growth y against cumulative exposure x at every usage
+    # sample, as the sums of a least-squares quadratic (``current_share``)
+    total_growth: float = 0.0  # unweighted, the y of the latest sample
+    fit_n: int = 0
+    fit_x: float = 0.0
+    fit_xx: float = 0.0
+    fit_x3: float = 0.0
+    fit_x4: float = 0.0
+    fit_y: float = 0.0
+    fit_xy: float = 0.0
+    fit_xxy: float = 0.0
 
     def to_dict(self) -> dict:
         return {name: getattr(self, name) for name in self.__slots__}
 
     @classmethod
     def from_dict(cls, d: dict) -> "GrowthState":
-        return cls(**{k: (int(v) if k == "blocks" else float(v)) for k, v in d.items()})
+        return cls(**{k: (int(v) if k in ("blocks", "fit_n") else float(v)) for k, v in d.items()})
 
 
 def update_growth(state: GrowthState, dt_usage_s: np.ndarray, growth: np.ndarray,
@@ -185,11 +196,45 @@ def update_growth(state: GrowthState, dt_usage_s: np.ndarray, growth: np.ndarray
     u = state.usage_s + np.cumsum(dt)
     weight = (u / used) ** RECENCY_POWER
     keep = (state.usage_s / used) ** RECENCY_POWER
+    # the curve's points: one per usage sample (gaps add none)
+    used_k = dt > 0.0
+    x = (state.total_exposure + np.cumsum(e))[used_k]
+    y = (state.total_growth + np.cumsum(g))[used_k]
+    xx = x * x
     return GrowthState(growth=state.growth * keep + float(weight @ g),
                        exposure=state.exposure * keep + float(weight @ e),
                        usage_s=used, total_exposure=state.total_exposure + float(e.sum()), block_usage_s=float(cum_u[-1] - su),
                        block_growth=float(cum_g[-1] - sg), block_exposure=float(cum_e[-1] - se),
-                       blocks=blocks, block_mean=float(mean), block_m2=float(m2))
+                       blocks=blocks, block_mean=float(mean), block_m2=float(m2),
+                       total_growth=state.total_growth + float(g.sum()), fit_n=state.fit_n + int(x.size),
+                       fit_x=state.fit_x + float(x.sum()), fit_xx=state.fit_xx + float(xx.sum()),
+                       fit_x3=state.fit_x3 + float(xx @ x), fit_x4=state.fit_x4 + float(xx @ xx),
+                       fit_y=state.fit_y + float(y.sum()), fit_xy=state.fit_xy + float(x @ y),
+                       fit_xxy=state.fit_xxy + float(xx @ y))
+
+
+def current_share(state: GrowthState, min_growth: float) -> float | None:
+    """The growth share where the valve is now: the slope, at the latest sample, of the
+    least-squares quadratic of cumulative log-b growth y against cumulative exposure x
+    (``GrowthState``), share(x) = c1 + 2 c2 x. None until the friction has grown by
+    ``min_growth`` (in log b) over the record, or where the curve does not rise there.
+
+    The recency-weighted share of ``growth_share`` averages the recent record; as the valve
+    wears the share drifts, and how far this one lies from that average is how far it has moved
+    lately.
+    """
+    n = state.fit_n
+    if n < 10 or state.total_growth < min_growth:
+        return None
+    a = np.array([[n, state.fit_x, state.fit_xx], [state.fit_x, state.fit_xx, state.fit_x3],
+                  [state.fit_xx, state.fit_x3, state.fit_x4]])
+    rhs = np.array([state.fit_y, state.fit_xy, state.fit_xxy])
+    try:
+        c = np.linalg.solve(a, rhs)
+    except np.linalg.LinAlgError:
+        return None
+    share = float(c[1] + 2.0 * c[2] * state.total_exposure)
+    return share if share > 0.0 and math.isfinite(share) else None
 
 
 @dataclass(frozen=True, slots=True)
@@ -234,6 +279,10 @@ def growth_share(state: GrowthState, fraction: FractionEstimate, friction_log_st
         prec = 1.0 / var0 + 1.0 / var_obs
         mu = (mu0 / var0 + math.log(ratio) / var_obs) / prec
         var = 1.0 / prec
-    sigma = math.sqrt(var)
-    return ShareEstimate(mean=math.exp(mu + 0.5 * var), p05=math.exp(mu + Z05 * sigma),
+    return lognormal_share(mu, math.sqrt(var))
+
+
+def lognormal_share(mu: float, sigma: float) -> ShareEstimate:
+    """The share with median exp(mu) and log std sigma."""
+    return ShareEstimate(mean=math.exp(mu + 0.5 * sigma * sigma), p05=math.exp(mu + Z05 * sigma),
                          p95=math.exp(mu + Z95 * sigma), mu=mu, sigma=sigma)

@@ -162,7 +162,8 @@ class Prognosis(BaseModel):
     eol_date: EolDate | None = Field(None, description="the RUL projected onto the calendar (telemetry clock as "
                                                        "Unix time) at the observed usage rate")
     wear_trend_slope: float | None = Field(
-        None, description="learned change of the wear rate with friction, dw_b/db (0: constant wear rate, eq. 26)")
+        None, description="learned change of the wear rate with the log of the friction, dw_b/d ln b, s/rad^2 "
+                          "(0: constant wear rate, eq. 26)")
     ne107: Ne107 | None = Field(None, description="NAMUR NE 107 status (as of the batch; GET adds stale telemetry)")
 
 

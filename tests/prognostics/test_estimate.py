@@ -1,6 +1,7 @@
 """ingest/predict: pure values, batching invariance, gaps, validation, persistence."""
 
 import math
+from dataclasses import replace
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -208,3 +209,52 @@ def test_motion_share_times_the_wear_rate_is_the_observed_growth_rate(period_s):
     rate = (lb[late][-1] - lb[late][0]) / np.sum(P.steady_speed(truth.lumped_friction[late]) ** 2 * dt[late])
     w_trend = est.trend.rate_at(float(est.filter.mean[2]), est.trend.slope(P, T.trend_min_span))
     assert np.exp(d.motion_share.mu) * w_trend == pytest.approx(rate, rel=0.03)
+
+
+def test_the_spread_of_the_share_takes_in_how_far_it_has_moved_lately():
+    """The prediction takes the share where the valve is now (``current_share``); how far it lies
+    from the recency-weighted ratio of growth to exposure joins the share's spread."""
+    from prognostics.usage import GrowthState, current_share, growth_share, update_growth
+
+    longer = simulate(Scenario("s", 2e-3, 0.0, 0.7, duration_s=2400.0), P, rng=np.random.default_rng(7))
+    est = run(initial_estimate(P, T), longer.telemetry, [])
+    fit = fit_surrogate(P)
+    # a growth record whose share rose from 0.5 to 0.74 (cumulative growth 0.5 x + 0.2 x^2)
+    x = np.linspace(0.0, 0.6, 30_001)
+    drifting = update_growth(GrowthState(), np.full(30_000, 0.1), np.diff(0.5 * x + 0.2 * x * x), np.diff(x))
+    d = predict(P, T, fit, replace(est, growth=drifting))
+    base = growth_share(drifting, d.moving_fraction, math.sqrt(est.filter.cov[2, 2]) / est.filter.mean[2])
+    now = current_share(drifting, T.trend_min_span * math.log(P.eol_friction / P.friction))
+    assert now == pytest.approx(0.74, rel=1e-6)
+    assert d.motion_share.mu == math.log(now)
+    moved = math.log(now / (drifting.growth / drifting.exposure))  # against the recency-weighted ratio
+    assert d.motion_share.sigma == pytest.approx(math.hypot(base.sigma, moved), rel=1e-12)
+    assert d.motion_share.sigma > base.sigma + 0.01
+    # a steady share (0.6 all along) leaves the spread as it was
+    steady = update_growth(GrowthState(), np.full(30_000, 0.1), np.diff(0.6 * x), np.diff(x))
+    s = predict(P, T, fit, replace(est, growth=steady))
+    base = growth_share(steady, s.moving_fraction, math.sqrt(est.filter.cov[2, 2]) / est.filter.mean[2])
+    assert s.motion_share.sigma == pytest.approx(base.sigma, rel=1e-6)
+    assert s.motion_share.mu == pytest.approx(math.log(0.6), abs=1e-6)
+
+
+def test_the_friction_full_voltage_runs_give_moves_the_prediction():
+    """A measured plateau friction 2% above the filter's starts the RUL integral there."""
+    from prognostics.rul import trend_life_integral
+    from prognostics.strokes import MIN_RUNS, StrokeState
+
+    longer = simulate(Scenario("s", 2e-3, 0.0, 0.7, duration_s=2400.0), P, rng=np.random.default_rng(7))
+    est = run(initial_estimate(P, T), longer.telemetry, [])
+    fit = fit_surrogate(P)
+    plain = predict(P, T, fit, replace(est, strokes=StrokeState()))
+    x = math.log(1.02)
+    measured = StrokeState(runs=MIN_RUNS, sum_w=float(MIN_RUNS), sum_w2=float(MIN_RUNS), sum_wx=MIN_RUNS * x,
+                           sum_wxx=MIN_RUNS * x * x)
+    shifted = predict(P, T, fit, replace(est, strokes=measured))
+    b = est.filter.mean[2]
+    w = est.trend.rate_at(b, plain.trend_slope)
+    expected = (trend_life_integral(P, np.array([1.02 * b]), np.array([w]), plain.trend_slope)[0]
+                / trend_life_integral(P, np.array([b]), np.array([w]), plain.trend_slope)[0])
+    assert shifted.rul_full_motion_s.p50 / plain.rul_full_motion_s.p50 == pytest.approx(expected, rel=5e-3)
+    assert expected < 0.97
+    assert shifted.friction_mean == plain.friction_mean  # the filter's own friction is reported

@@ -62,10 +62,10 @@ def test_every_wear_draw_wears_and_a_trend_that_stops_wear_is_capped_and_counted
                             usage_time_s=0.0, rul_cap_s=1e12)
     assert wide.unbounded_fraction == 0.0 and wide.rul_s.p95 < 1e12
     # a falling rate reaches zero before EOL for the draws whose rate is below
-    # -slope * (b_eol - b) = 2e-4 * (1.975 - 1.2) = 1.55e-4: P(log w < log 1.55e-4) = P(z < 0.44) ~ 0.67
+    # -slope * ln(b_eol / b) = 2e-4 * ln(1.975 / 1.2) = 9.97e-5: P(log w < log 9.97e-5) = P(z < 0) ~ 0.5
     d = rul_distribution(P, FIT, np.array([1.2, np.log(1e-4)]), np.diag([1e-8, 1.0]), fraction(0.9),
                          usage_time_s=0.0, trend_slope=-2e-4, rul_cap_s=1e8)
-    z = (np.log(-(-2e-4) * (P.eol_friction - 1.2)) - np.log(1e-4)) / 1.0
+    z = (np.log(-(-2e-4) * np.log(P.eol_friction / 1.2)) - np.log(1e-4)) / 1.0
     from scipy.stats import norm
     assert d.unbounded_fraction == pytest.approx(norm.cdf(z), abs=0.03)
     assert d.rul_s.p95 == 1e8
@@ -92,25 +92,25 @@ def test_uncertain_f_m_widens_the_corrected_rul():
     assert unsure.rul_s.p95 - unsure.rul_s.p05 > 5 * (sure.rul_s.p95 - sure.rul_s.p05)
 
 
-def test_trend_recovers_a_linear_wear_law():
+def test_trend_recovers_a_wear_law_linear_in_log_friction():
     b = np.linspace(1.0, 1.5, 200)
-    w = 1e-3 + 2e-3 * (b - 1.0)
+    w = 1e-3 + 2e-3 * np.log(b)
     trend = WearTrend().add(b, w, 0.0)
     assert trend.slope(P, 0.1) == pytest.approx(2e-3, rel=1e-6)
     flat = WearTrend().add(b, np.full_like(b, 1e-3) + 1e-5 * np.sin(b * 50), 0.0)
-    assert abs(flat.slope(P, 0.1)) < 1e-5
+    assert abs(flat.slope(P, 0.1)) < 2e-5  # 1% of the sloped law's
     narrow = WearTrend().add(np.linspace(1.0, 1.01, 200), w[:200], 0.0)
     assert narrow.slope(P, 0.1) == 0.0  # too little of the life seen
     assert WearTrend.from_dict(trend.to_dict()) == trend
 
 
 def test_trend_line_recovers_a_known_wear_law_from_noise_free_history():
-    """w_b(b) = 1e-3 + 2e-3 (b - 1): the line's rate at any friction is the law's."""
+    """w_b(b) = 1e-3 + 2e-3 ln b: the line's rate at any friction is the law's."""
     b = np.linspace(1.0, 1.6, 300)
-    trend = WearTrend().add(b, 1e-3 + 2e-3 * (b - 1.0), 0.0)
+    trend = WearTrend().add(b, 1e-3 + 2e-3 * np.log(b), 0.0)
     slope = trend.slope(P, 0.1)
     for at in (1.0, 1.3, 1.9):
-        assert trend.rate_at(at, slope) == pytest.approx(1e-3 + 2e-3 * (at - 1.0), rel=1e-9)
+        assert trend.rate_at(at, slope) == pytest.approx(1e-3 + 2e-3 * np.log(at), rel=1e-9)
     assert trend.residual_wear_var(slope) == pytest.approx(0.0, abs=1e-18)
     assert WearTrend().add(b[:29], b[:29], 0.0).rate_at(1.0, 0.0) is None  # too few points
 
@@ -118,14 +118,14 @@ def test_trend_line_recovers_a_known_wear_law_from_noise_free_history():
 def test_slope_variance_is_the_least_squares_one():
     rng = np.random.default_rng(3)
     b = np.linspace(1.0, 1.6, 400)
-    w = 1e-3 + 2e-3 * (b - 1.0) + rng.normal(0, 1e-4, b.size)
+    w = 1e-3 + 2e-3 * np.log(b) + rng.normal(0, 1e-4, b.size)
     trend = WearTrend().add(b, w, 0.0)
     slope = trend.slope(P, 0.1)
-    coef, cov = np.polyfit(b, w, 1, cov="unscaled")
-    resid = w - np.polyval(coef, b)
+    coef, cov = np.polyfit(np.log(b), w, 1, cov="unscaled")
+    resid = w - np.polyval(coef, np.log(b))
     assert slope == pytest.approx(coef[0], rel=1e-9)
     assert trend.residual_wear_var(slope) == pytest.approx(np.mean(resid**2), rel=1e-9)
-    # with every point independent, the slope's variance is sigma^2 / (n var(b))
+    # with every point independent, the slope's variance is sigma^2 / (n var(ln b))
     assert trend.slope_var(np.mean(resid**2), b.size) == pytest.approx(np.mean(resid**2) * cov[0, 0], rel=1e-9)
 
 
@@ -137,3 +137,19 @@ def test_algorithm_1_survives_wear_rates_that_underflow_or_overflow():
     assert simulate_to_eol(1.0, 5e-324, model, P.min_steady_speed, 1e9) == 1e9
     assert simulate_to_eol(1.0, 1e308, model, P.min_steady_speed, 1e9) < 1e-300
     assert simulate_to_eol(1.0, math.inf, model, P.min_steady_speed, 1e9) == 0.0
+
+
+def test_trend_integral_against_direct_integration_of_the_log_friction_law():
+    """Oracle: integrate db/dt = (w + slope ln(b'/b)) b' omega_ss(b')^2 by a fine Euler march in
+    ln b and compare the time to EOL."""
+    b0, w0, slope = 1.1, 1e-3, 4e-4
+    x = np.linspace(np.log(b0), np.log(P.eol_friction), 400_001)
+    bb = np.exp(x)
+    rate = (w0 + slope * (x - x[0])) * P.steady_speed(bb) ** 2  # d ln b / dt
+    direct = np.trapezoid(1.0 / rate, x)
+    assert trend_life_integral(P, np.array([b0]), np.array([w0]), slope)[0] == pytest.approx(direct, rel=1e-6)
+
+
+def test_a_trend_stored_against_friction_itself_starts_again():
+    old = {"n": 40, "sum_b": 48.0, "sum_w": 0.04, "sum_bb": 57.7, "sum_bw": 0.048, "sum_ww": 4e-5, "pending_s": 3.0}
+    assert WearTrend.from_dict(old) == WearTrend()

@@ -64,6 +64,7 @@ from prognostics.usage import (  # noqa: E402
     FractionEstimate,
     GrowthState,
     growth_share,
+    current_share,
     update_growth,
 )
 
@@ -123,3 +124,29 @@ def test_growth_state_round_trips_through_a_dict():
     dt, g, e = _samples(30_000, 0.9)
     s = update_growth(GrowthState(), dt, g, e)
     assert GrowthState.from_dict(s.to_dict()) == s
+
+
+def _curve(n: int, c1: float, c2: float):
+    """Samples whose cumulative growth y follows c1 x + c2 x^2 of the cumulative exposure x."""
+    dt = np.full(n, 0.1)
+    x = np.linspace(0.0, 0.6, n + 1)
+    y = c1 * x + c2 * x * x
+    return dt, np.diff(y), np.diff(x)
+
+
+def test_current_share_recovers_the_share_now_on_a_known_curve():
+    c1, c2 = 0.8, 0.15
+    dt, g, e = _curve(40_000, c1, c2)
+    state = update_growth(GrowthState(), dt, g, e)
+    # the share at the end of the record, not the record's average (0.89 here)
+    assert current_share(state, min_growth=0.05) == pytest.approx(c1 + 2 * c2 * 0.6, rel=1e-6)
+    assert np.exp(growth_share(state, PRIOR, friction_log_std=1e-4).mu) < c1 + 2 * c2 * 0.6 - 0.01
+
+
+def test_current_share_of_a_constant_share_waits_for_growth():
+    dt, g, e = _curve(40_000, 0.7, 0.0)
+    state = update_growth(GrowthState(), dt, g, e)
+    assert current_share(state, min_growth=0.05) == pytest.approx(0.7, rel=1e-6)
+    # growth of log b so far is 0.42: below a required 0.5 there is no share yet
+    assert current_share(state, min_growth=0.5) is None
+    assert current_share(GrowthState(), min_growth=0.0) is None

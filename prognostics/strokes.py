@@ -1,0 +1,176 @@
+"""Friction from full-voltage strokes: a slow-time-scale check on the filter's friction.
+
+While the positioner drives the motor at full voltage (the valve is outside its deadband and
+the set-point has not changed for several mechanical time constants), the valve runs at its
+steady speed, and eq. 18 gives the lumped friction from that speed alone:
+omega_ss = K Vu / (K^2 + b_l R0), so b_l = (K Vu / omega_ss - K^2) / R0, exactly, whatever share
+of the damage is friction or resistance (b_l = b R / R0 keeps the steady speed).
+
+The filter's friction also answers to the accelerations and coasts at the ends of each
+stroke, where the lumped model is not exact once the resistance has grown (its time
+constant is J R0 / (K^2 + b R) against the valve's J R / (K^2 + b R)), and near end of life a
+bias of a fraction of a percent in b is a large share of the remaining life. The plateau
+speed of each run, measured from the position samples at its ends, gives one look at
+ln(b_plateau / b_filter); their recency-weighted mean is the correction the prediction
+applies to the filter's friction, and its standard error joins the friction's spread.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from prognostics.valve import DEG_PER_RAD, ValveParams
+
+# a run counts once the set-point has held this many mechanical time constants (e^-6 of the
+# start-up transient is left) ...
+SETTLE_TIME_CONSTANTS = 6.0
+# ... while every sample in it lies this many sensor standard deviations outside the deadband
+MARGIN_NOISE_STD = 3.0
+# shortest plateau measured, s, and its fewest samples
+MIN_PLATEAU_S = 1.0
+MIN_PLATEAU_SAMPLES = 4
+# runs needed before the correction is used
+MIN_RUNS = 20
+
+
+@dataclass(frozen=True, slots=True)
+class StrokeState:
+    """The open run and the sums of ln(b_plateau / b_filter) over closed ones.
+
+    Each closed run weighs (its plateau's duration)^2 (the speed's precision) times the usage
+    time at which it ended squared, so recent runs count most, with a memory that is a fixed
+    share of the record (as the growth share's)."""
+
+    run_setpoint_rad: float = math.nan  # the set-point of the run under way
+    run_start_t: float = math.nan  # when it took effect
+    open: bool = False  # a plateau is being measured
+    t0: float = 0.0  # its first and latest samples: time, position (deg), filter friction
+    y0_deg: float = 0.0
+    t1: float = 0.0
+    y1_deg: float = 0.0
+    b1: float = 0.0
+    u1: float = 0.0  # usage time at the latest sample
+    samples: int = 0  # in the open plateau
+    runs: int = 0
+    sum_w: float = 0.0
+    sum_w2: float = 0.0
+    sum_wx: float = 0.0
+    sum_wxx: float = 0.0
+
+    def to_dict(self) -> dict:
+        return {name: (None if isinstance(v := getattr(self, name), float) and math.isnan(v) else v)
+                for name in self.__slots__}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "StrokeState":
+        def value(k, v):
+            if k == "open":
+                return bool(v)
+            if k in ("runs", "samples"):
+                return int(v)
+            return math.nan if v is None else float(v)
+        return cls(**{k: value(k, v) for k, v in d.items()})
+
+
+@dataclass(frozen=True, slots=True)
+class FrictionCorrection:
+    """ln(b_plateau / b_filter): recency-weighted mean and the variance of that mean."""
+
+    log_ratio: float
+    log_ratio_var: float
+    runs: int
+
+
+@njit(cache=True)
+def _close(t0, y0, t1, y1, b1, u1, count, k, vu, r, acc):
+    """Record a finished plateau into acc = [runs, sum_w, sum_w2, sum_wx, sum_wxx]."""
+    duration = t1 - t0
+    if duration < MIN_PLATEAU_S or count < MIN_PLATEAU_SAMPLES:
+        return
+    omega = abs(y1 - y0) / duration / DEG_PER_RAD
+    if not omega > 0.0 or not b1 > 0.0:
+        return
+    b_plateau = (k * vu / omega - k * k) / r
+    if not b_plateau > 0.0:
+        return
+    x = math.log(b_plateau / b1)
+    w = duration * duration * max(u1, 1e-9) ** 2
+    acc[0] += 1.0
+    acc[1] += w
+    acc[2] += w * w
+    acc[3] += w * x
+    acc[4] += w * x * x
+
+
+@njit(cache=True)
+def _scan(sp_prev, run_sp, run_t, is_open, t0, y0, t1, y1, b1, u1, count, t, theta_d, y_deg, b, usage, dt,
+          settle_s, margin_deg, k, vu, r, acc):
+    """The run detector over one batch; returns the open run's state at its end."""
+    for i in range(t.shape[0]):
+        if dt[i] == 0.0:  # the first sample ever, or after a gap: no run spans it
+            if is_open:
+                _close(t0, y0, t1, y1, b1, u1, count, k, vu, r, acc)
+            is_open = False
+            run_sp = math.nan
+            sp_prev = theta_d[i]
+            continue
+        sp = sp_prev  # the set-point in effect over (t[i-1], t[i]]
+        if not sp == run_sp:
+            if is_open:
+                _close(t0, y0, t1, y1, b1, u1, count, k, vu, r, acc)
+            is_open = False
+            run_sp = sp
+            run_t = t[i] - dt[i]  # it took effect at the previous sample
+        far = abs(sp * DEG_PER_RAD - y_deg[i]) > margin_deg
+        if far and t[i] - run_t >= settle_s:
+            if not is_open:
+                is_open = True
+                t0 = t[i]
+                y0 = y_deg[i]
+                count = 0
+            count += 1
+            t1 = t[i]
+            y1 = y_deg[i]
+            b1 = b[i]
+            u1 = usage[i]
+        elif is_open:
+            _close(t0, y0, t1, y1, b1, u1, count, k, vu, r, acc)
+            is_open = False
+        sp_prev = theta_d[i]
+    return run_sp, run_t, is_open, t0, y0, t1, y1, b1, u1, count
+
+
+def update_strokes(state: StrokeState, params: ValveParams, setpoint_before_rad: float,
+                   t_s: np.ndarray, setpoint_rad: np.ndarray, position_deg: np.ndarray, friction: np.ndarray,
+                   usage_s: np.ndarray, usage_dt_s: np.ndarray) -> StrokeState:
+    """Add a batch: times (n,), the set-point logged at each sample (rad), measured positions
+    (deg), the filter's friction after each sample, cumulative usage time and the usage time
+    ending at each sample (0 at the first sample and after a gap). ``setpoint_before_rad`` is
+    the set-point in effect before the batch's first sample. Any split into batches gives the
+    same state."""
+    tau = params.inertia / (params.friction + params.motor_constant**2 / params.resistance)
+    margin_deg = math.degrees(params.deadband) + MARGIN_NOISE_STD * params.position_noise
+    acc = np.array([state.runs, state.sum_w, state.sum_w2, state.sum_wx, state.sum_wxx], dtype=np.float64)
+    run_sp, run_t, is_open, t0, y0, t1, y1, b1, u1, count = _scan(
+        float(setpoint_before_rad), state.run_setpoint_rad, state.run_start_t, state.open, state.t0, state.y0_deg,
+        state.t1, state.y1_deg, state.b1, state.u1, state.samples, t_s, setpoint_rad, position_deg, friction, usage_s,
+        usage_dt_s, SETTLE_TIME_CONSTANTS * tau, margin_deg, params.motor_constant, params.supply_voltage,
+        params.resistance, acc)
+    return StrokeState(run_setpoint_rad=float(run_sp), run_start_t=float(run_t), open=bool(is_open), t0=float(t0),
+                       y0_deg=float(y0), t1=float(t1), y1_deg=float(y1), b1=float(b1), u1=float(u1), samples=int(count),
+                       runs=int(acc[0]), sum_w=float(acc[1]), sum_w2=float(acc[2]), sum_wx=float(acc[3]),
+                       sum_wxx=float(acc[4]))
+
+
+def friction_correction(state: StrokeState) -> FrictionCorrection | None:
+    """The correction once ``MIN_RUNS`` plateaus have been measured (None before)."""
+    if state.runs < MIN_RUNS or not state.sum_w > 0.0:
+        return None
+    mean = state.sum_wx / state.sum_w
+    var = max(state.sum_wxx / state.sum_w - mean * mean, 0.0)
+    effective = state.sum_w * state.sum_w / state.sum_w2  # runs the weights amount to
+    return FrictionCorrection(log_ratio=mean, log_ratio_var=var / max(effective - 1.0, 1.0), runs=state.runs)
