@@ -20,6 +20,7 @@ from prognostics.ukf import FilterState, FilterTuning, initial_filter_state, run
 from prognostics.usage import (
     FractionEstimate,
     GrowthState,
+    SHARE_MIN_BLOCKS,
     ShareEstimate,
     UsageState,
     current_share,
@@ -386,14 +387,17 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
     if use_trend and use_trend_line:
         share = growth_share(estimate.growth, fraction, _friction_log_std(fs))
         g = estimate.growth
-        now = current_share(g, tuning.trend_min_span * math.log(params.eol_friction / params.friction))
-        if now is not None and g.growth > 0.0 and g.exposure > 0.0:
-            # the share rises as a valve slows: the recency-weighted one lags it, so the
-            # prediction takes the share where the valve is now, and how far that lies from
-            # the recent average (how far the share moved lately) joins its spread as a model
-            # error of this valve's own
-            moved = math.log(now * g.exposure / g.growth)
-            share = lognormal_share(math.log(now), math.hypot(share.sigma, moved))
+        now = current_share(g, tuning.trend_min_span * math.log(params.eol_friction / params.friction),
+                            wear_memory_s(fs, tuning))
+        if now is not None and g.blocks >= SHARE_MIN_BLOCKS and g.growth > 0.0 and g.exposure > 0.0:
+            # the share rises as a valve slows and the recency-weighted one lags it: the median
+            # leans to the share where the valve is now as far as that one is sure, and how far
+            # it lies from the recent average (how far the share moved lately) joins the spread
+            # as a model error of this valve's own
+            prior_var, now_var = share.sigma**2, max(now.log_var, 1e-12)
+            mu = (share.mu / prior_var + math.log(now.share) / now_var) / (1.0 / prior_var + 1.0 / now_var)
+            moved = math.log(now.share * g.exposure / g.growth)
+            share = lognormal_share(mu, math.hypot(share.sigma, moved))
         mean_bw[1] = math.log(rate)
     # the paper's prediction draws from the filter's own covariance
     cov_bw = prediction_covariance(params, fs, estimate.trend, slope, tuning) if use_trend else fs.cov[2:4, 2:4]

@@ -62,6 +62,7 @@ def _score(trace: PredictionTrace, rul_true: np.ndarray, eol_true: float) -> dic
     steady = metrics.steadiness(trace.usage_s, trace.rul_mean, rul_true)[mask[1:] & mask[:-1]]
     flagged = trace.converged & upto
     flagged_at = float(trace.usage_s[np.flatnonzero(trace.converged)[0]]) if trace.converged.any() else float("inf")
+    rel_error = (trace.rul_mean[mask] - rul_true[mask]) / rul_true[mask]
     return {
         "steadiness90": float(np.percentile(steady, 90)) if steady.size else float("nan"),
         "convergence_fraction": conv / eol_true,
@@ -74,6 +75,9 @@ def _score(trace: PredictionTrace, rul_true: np.ndarray, eol_true: float) -> dic
         "rel_width90": metrics.relative_width(trace.rul_p05[mask], trace.rul_p95[mask], rul_true[mask]),
         "convergence_s": conv,
         "mean_relative_accuracy": float(np.mean(metrics.relative_accuracy(trace.rul_mean[mask], rul_true[mask]))),
+        # the mean RUL's relative error: its median (a bias) and the 90th percentile of its size
+        "error_median": float(np.median(rel_error)) if rel_error.size else float("nan"),
+        "abs_error90": float(np.percentile(np.abs(rel_error), 90)) if rel_error.size else float("nan"),
         "predictions": int(mask.sum()),
     }
 
@@ -173,7 +177,8 @@ def evaluate(params: ValveParams | None = None, tuning: FilterTuning | None = No
 
 # figures summarised over a family: (key, which end is the worst)
 FAMILY_FIGURES = (("in_alpha", "min"), ("coverage90", "extreme"), ("rel_width90", "max"),
-                  ("steadiness90", "max"), ("convergence_fraction", "max"), ("converged_in_alpha", "min"))
+                  ("steadiness90", "max"), ("convergence_fraction", "max"), ("converged_in_alpha", "min"),
+                  ("error_median", "size"), ("abs_error90", "max"))
 
 
 @dataclass(frozen=True, slots=True)
@@ -191,10 +196,11 @@ class FamilyEvaluation:
             m = r.metrics
             rows.append({**vt.describe(), **{k: m[k] for k in
                         ("in_alpha", "coverage90", "rel_width90", "steadiness90", "convergence_fraction",
-                         "converged_in_alpha", "converged_flag_fraction", "eol_true_s",
+                         "converged_in_alpha", "converged_flag_fraction", "error_median", "abs_error90", "eol_true_s",
                          "true_moving_fraction", "estimated_moving_fraction", "realtime_factor")},
                          "paper": {k: m["paper"][k] for k in ("in_alpha", "coverage90", "rel_width90",
-                                                               "steadiness90", "convergence_fraction")}})
+                                                               "steadiness90", "convergence_fraction",
+                                                               "error_median", "abs_error90")}})
         return {"seed": self.seed, "types": rows, "worst": _aggregate(rows, worst=True),
                 "median": _aggregate(rows, worst=False)}
 
@@ -211,6 +217,8 @@ def _aggregate(rows: list[dict], *, worst: bool) -> dict:
                 target[key] = float(np.median(vals))
             elif end == "extreme":  # a coverage is worst where it is furthest from 90%
                 target[key] = float(vals[np.argmax(np.abs(vals - 0.9))])
+            elif end == "size":  # a bias is worst where it is furthest from 0
+                target[key] = float(vals[np.argmax(np.abs(vals))])
             else:
                 target[key] = float(vals.min() if end == "min" else vals.max())
     return out

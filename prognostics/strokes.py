@@ -50,10 +50,18 @@ class StrokeState:
     open: bool = False  # a plateau is being measured
     t0: float = 0.0  # its first and latest samples: time, position (deg), filter friction
     y0_deg: float = 0.0
-    t1: float = 0.0
+    t1: float = 0.0  # the sample two before the latest (the plateau's end if it closes now)
     y1_deg: float = 0.0
     b1: float = 0.0
-    u1: float = 0.0  # usage time at the latest sample
+    u1: float = 0.0  # usage time there
+    t2: float = 0.0  # the sample before the latest
+    y2_deg: float = 0.0
+    b2: float = 0.0
+    u2: float = 0.0
+    t3: float = 0.0  # the latest
+    y3_deg: float = 0.0
+    b3: float = 0.0
+    u3: float = 0.0
     samples: int = 0  # in the open plateau
     runs: int = 0
     sum_w: float = 0.0
@@ -107,13 +115,19 @@ def _close(t0, y0, t1, y1, b1, u1, count, k, vu, r, acc):
 
 
 @njit(cache=True)
-def _scan(sp_prev, run_sp, run_t, is_open, t0, y0, t1, y1, b1, u1, count, t, theta_d, y_deg, b, usage, dt,
-          settle_s, margin_deg, k, vu, r, acc):
-    """The run detector over one batch; returns the open run's state at its end."""
+def _scan(sp_prev, run_sp, run_t, is_open, w, count, t, theta_d, y_deg, b, usage, dt, settle_s, margin_deg, k, vu,
+          r, acc):
+    """The run detector over one batch. ``w`` holds the open plateau: its first sample's
+    time and position, then (t, y, b, usage) of its last three samples, oldest first (14 values); it is
+    updated in place. Returns the run's state at the batch's end.
+
+    A plateau ends at the first sample back inside the margin; its measured end is the sample
+    two before the last one outside it: the last ones are outside partly because their noise
+    put them there, and ending on them would shorten the stroke measured."""
     for i in range(t.shape[0]):
         if dt[i] == 0.0:  # the first sample ever, or after a gap: no run spans it
             if is_open:
-                _close(t0, y0, t1, y1, b1, u1, count, k, vu, r, acc)
+                _close(w[0], w[1], w[2], w[3], w[4], w[5], count - 2, k, vu, r, acc)
             is_open = False
             run_sp = math.nan
             sp_prev = theta_d[i]
@@ -121,7 +135,7 @@ def _scan(sp_prev, run_sp, run_t, is_open, t0, y0, t1, y1, b1, u1, count, t, the
         sp = sp_prev  # the set-point in effect over (t[i-1], t[i]]
         if not sp == run_sp:
             if is_open:
-                _close(t0, y0, t1, y1, b1, u1, count, k, vu, r, acc)
+                _close(w[0], w[1], w[2], w[3], w[4], w[5], count - 2, k, vu, r, acc)
             is_open = False
             run_sp = sp
             run_t = t[i] - dt[i]  # it took effect at the previous sample
@@ -129,19 +143,21 @@ def _scan(sp_prev, run_sp, run_t, is_open, t0, y0, t1, y1, b1, u1, count, t, the
         if far and t[i] - run_t >= settle_s:
             if not is_open:
                 is_open = True
-                t0 = t[i]
-                y0 = y_deg[i]
+                w[0] = t[i]
+                w[1] = y_deg[i]
                 count = 0
+            for j in range(2, 10):  # the last three samples move down one place
+                w[j] = w[j + 4]
+            w[10] = t[i]
+            w[11] = y_deg[i]
+            w[12] = b[i]
+            w[13] = usage[i]
             count += 1
-            t1 = t[i]
-            y1 = y_deg[i]
-            b1 = b[i]
-            u1 = usage[i]
         elif is_open:
-            _close(t0, y0, t1, y1, b1, u1, count, k, vu, r, acc)
+            _close(w[0], w[1], w[2], w[3], w[4], w[5], count - 2, k, vu, r, acc)
             is_open = False
         sp_prev = theta_d[i]
-    return run_sp, run_t, is_open, t0, y0, t1, y1, b1, u1, count
+    return run_sp, run_t, is_open, count
 
 
 def update_strokes(state: StrokeState, params: ValveParams, setpoint_before_rad: float,
@@ -155,13 +171,16 @@ def update_strokes(state: StrokeState, params: ValveParams, setpoint_before_rad:
     tau = params.inertia / (params.friction + params.motor_constant**2 / params.resistance)
     margin_deg = math.degrees(params.deadband) + MARGIN_NOISE_STD * params.position_noise
     acc = np.array([state.runs, state.sum_w, state.sum_w2, state.sum_wx, state.sum_wxx], dtype=np.float64)
-    run_sp, run_t, is_open, t0, y0, t1, y1, b1, u1, count = _scan(
-        float(setpoint_before_rad), state.run_setpoint_rad, state.run_start_t, state.open, state.t0, state.y0_deg,
-        state.t1, state.y1_deg, state.b1, state.u1, state.samples, t_s, setpoint_rad, position_deg, friction, usage_s,
-        usage_dt_s, SETTLE_TIME_CONSTANTS * tau, margin_deg, params.motor_constant, params.supply_voltage,
-        params.resistance, acc)
-    return StrokeState(run_setpoint_rad=float(run_sp), run_start_t=float(run_t), open=bool(is_open), t0=float(t0),
-                       y0_deg=float(y0), t1=float(t1), y1_deg=float(y1), b1=float(b1), u1=float(u1), samples=int(count),
+    w = np.array([state.t0, state.y0_deg, state.t1, state.y1_deg, state.b1, state.u1, state.t2, state.y2_deg,
+                  state.b2, state.u2, state.t3, state.y3_deg, state.b3, state.u3], dtype=np.float64)
+    run_sp, run_t, is_open, count = _scan(
+        float(setpoint_before_rad), state.run_setpoint_rad, state.run_start_t, state.open, w, state.samples, t_s,
+        setpoint_rad, position_deg, friction, usage_s, usage_dt_s, SETTLE_TIME_CONSTANTS * tau, margin_deg,
+        params.motor_constant, params.supply_voltage, params.resistance, acc)
+    return StrokeState(run_setpoint_rad=float(run_sp), run_start_t=float(run_t), open=bool(is_open),
+                       t0=float(w[0]), y0_deg=float(w[1]), t1=float(w[2]), y1_deg=float(w[3]), b1=float(w[4]),
+                       u1=float(w[5]), t2=float(w[6]), y2_deg=float(w[7]), b2=float(w[8]), u2=float(w[9]),
+                       t3=float(w[10]), y3_deg=float(w[11]), b3=float(w[12]), u3=float(w[13]), samples=int(count),
                        runs=int(acc[0]), sum_w=float(acc[1]), sum_w2=float(acc[2]), sum_wx=float(acc[3]),
                        sum_wxx=float(acc[4]))
 

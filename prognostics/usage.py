@@ -133,6 +133,8 @@ GROWTH_BLOCK_S = 600.0
 # that accelerate, creep through small steps and brake wear it less than steady motion)
 SHARE_PRIOR_LOG_STD = 0.15
 RECENCY_POWER = 2.0  # weights u^2: the last third of the record carries 70% of the weight
+# blocks before the observed growth leads the share's prior (and the share now is used)
+SHARE_MIN_BLOCKS = 3
 
 
 @dataclass(frozen=True, slots=True)
@@ -166,6 +168,7 @@ class GrowthState:
     fit_y: float = 0.0
     fit_xy: float = 0.0
     fit_xxy: float = 0.0
+    fit_yy: float = 0.0
 
     def to_dict(self) -> dict:
         return {name: getattr(self, name) for name in self.__slots__}
@@ -210,14 +213,26 @@ def update_growth(state: GrowthState, dt_usage_s: np.ndarray, growth: np.ndarray
                        fit_x=state.fit_x + float(x.sum()), fit_xx=state.fit_xx + float(xx.sum()),
                        fit_x3=state.fit_x3 + float(xx @ x), fit_x4=state.fit_x4 + float(xx @ xx),
                        fit_y=state.fit_y + float(y.sum()), fit_xy=state.fit_xy + float(x @ y),
-                       fit_xxy=state.fit_xxy + float(xx @ y))
+                       fit_xxy=state.fit_xxy + float(xx @ y), fit_yy=state.fit_yy + float(y @ y))
 
 
-def current_share(state: GrowthState, min_growth: float) -> float | None:
+@dataclass(frozen=True, slots=True)
+class ShareNow:
+    """The growth share at the latest sample and the variance of its logarithm."""
+
+    share: float
+    log_var: float
+
+
+def current_share(state: GrowthState, min_growth: float, independent_s: float) -> ShareNow | None:
     """The growth share where the valve is now: the slope, at the latest sample, of the
     least-squares quadratic of cumulative log-b growth y against cumulative exposure x
     (``GrowthState``), share(x) = c1 + 2 c2 x. None until the friction has grown by
     ``min_growth`` (in log b) over the record, or where the curve does not rise there.
+
+    Its variance is the least-squares one from the curve's residual scatter, the ``fit_n``
+    points counted as usage_s / ``independent_s`` independent ones (the friction estimate's
+    errors stay correlated over the filter's memory).
 
     The recency-weighted share of ``growth_share`` averages the recent record; as the valve
     wears the share drifts, and how far this one lies from that average is how far it has moved
@@ -231,10 +246,16 @@ def current_share(state: GrowthState, min_growth: float) -> float | None:
     rhs = np.array([state.fit_y, state.fit_xy, state.fit_xxy])
     try:
         c = np.linalg.solve(a, rhs)
+        g = np.array([0.0, 1.0, 2.0 * state.total_exposure])
+        spread = float(g @ np.linalg.solve(a, g))
     except np.linalg.LinAlgError:
         return None
     share = float(c[1] + 2.0 * c[2] * state.total_exposure)
-    return share if share > 0.0 and math.isfinite(share) else None
+    if not (share > 0.0 and math.isfinite(share)):
+        return None
+    resid_var = max(state.fit_yy - float(c @ rhs), 0.0) / max(n - 3, 1)
+    independent = max(state.usage_s / max(independent_s, 1e-9), 3.0)
+    return ShareNow(share=share, log_var=resid_var * spread * n / independent / (share * share))
 
 
 @dataclass(frozen=True, slots=True)
@@ -267,7 +288,7 @@ def growth_share(state: GrowthState, fraction: FractionEstimate, friction_log_st
     if state.growth > 0.0 and state.exposure > 0.0:
         ratio = state.growth / state.exposure
         var_obs = 2.0 * friction_log_std**2 / state.growth**2
-        if state.blocks >= 3:
+        if state.blocks >= SHARE_MIN_BLOCKS:
             # the blocks' ratios scatter by the friction estimate's error at their ends too; what
             # is left is how much the share itself wanders from block to block
             block_exposure = state.total_exposure * GROWTH_BLOCK_S / state.usage_s

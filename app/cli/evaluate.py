@@ -44,7 +44,7 @@ def family_table(summary: dict, seed: int) -> Table:
     terminals instead of running past the edge."""
     table = Table(title=f"valve family {seed} (alpha = 0.25, window 25-90% of EOL; paper's eq. 26 in brackets)")
     for col in ("type", "wear", "f_m", "dt s", "rad/s", "EOL h", "in_alpha", "cover90", "width",
-                "steady90", "conv.", "conv. in_alpha"):
+                "steady90", "bias", "|err| p90", "conv.", "conv. in_alpha"):
         table.add_column(col, justify="right", overflow="fold")
     for r in summary["types"]:
         p = r["paper"]
@@ -53,6 +53,8 @@ def family_table(summary: dict, seed: int) -> Table:
                       f"{_fmt(r['in_alpha'])} [{_fmt(p['in_alpha'])}]",
                       f"{_fmt(r['coverage90'])} [{_fmt(p['coverage90'])}]", _fmt(r["rel_width90"]),
                       f"{_fmt(r['steadiness90'])} [{_fmt(p['steadiness90'])}]",
+                      f"{_fmt(r['error_median'], '+.3f')} [{_fmt(p['error_median'], '+.3f')}]",
+                      f"{_fmt(r['abs_error90'])} [{_fmt(p['abs_error90'])}]",
                       _share_of_life(r["convergence_fraction"]),
                       _fmt(r["converged_in_alpha"]))
     for label in ("worst", "median"):
@@ -61,6 +63,8 @@ def family_table(summary: dict, seed: int) -> Table:
                       f"{_fmt(agg.get('coverage90'))} [{_fmt(agg['paper'].get('coverage90'))}]",
                       _fmt(agg.get("rel_width90")),
                       f"{_fmt(agg.get('steadiness90'))} [{_fmt(agg['paper'].get('steadiness90'))}]",
+                      f"{_fmt(agg.get('error_median'), '+.3f')} [{_fmt(agg['paper'].get('error_median'), '+.3f')}]",
+                      f"{_fmt(agg.get('abs_error90'))} [{_fmt(agg['paper'].get('abs_error90'))}]",
                       _share_of_life(agg.get("convergence_fraction")), _fmt(agg.get("converged_in_alpha")))
     return table
 
@@ -120,12 +124,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         sys.stdout.write("\n")
     else:
         table = Table(title=f"valve-health evaluation, {args.valve} valve (alpha = 0.25, window 25-90% of EOL)")
-        for col in ("scenario", "in_alpha", "paper in_alpha", "coverage90", "rel_width90", "convergence_s",
-                    "eol_true_s", "f_m true/est"):
+        for col in ("scenario", "in_alpha", "paper in_alpha", "coverage90", "rel_width90", "bias", "|err| p90",
+                    "convergence_s", "eol_true_s", "f_m true/est"):
             table.add_column(col, justify="right", overflow="fold")
         for name, m in summary["scenarios"].items():
             table.add_row(name, f"{m['in_alpha']:.3f}", f"{m['paper']['in_alpha']:.3f}", f"{m['coverage90']:.3f}",
-                          f"{m['rel_width90']:.3f}",
+                          f"{m['rel_width90']:.3f}", f"{m['error_median']:+.3f}", f"{m['abs_error90']:.3f}",
                           "never" if m["convergence_s"] is None else f"{m['convergence_s']:.0f}",
                           f"{m['eol_true_s']:.0f}",
                           f"{m['true_moving_fraction']:.3f}/{m['estimated_moving_fraction']:.3f}")

@@ -212,8 +212,8 @@ def test_motion_share_times_the_wear_rate_is_the_observed_growth_rate(period_s):
 
 
 def test_the_spread_of_the_share_takes_in_how_far_it_has_moved_lately():
-    """The prediction takes the share where the valve is now (``current_share``); how far it lies
-    from the recency-weighted ratio of growth to exposure joins the share's spread."""
+    """The prediction leans to the share where the valve is now (``current_share``) as far as it is
+    sure; how far it lies from the recency-weighted ratio of growth to exposure joins the spread."""
     from prognostics.usage import GrowthState, current_share, growth_share, update_growth
 
     longer = simulate(Scenario("s", 2e-3, 0.0, 0.7, duration_s=2400.0), P, rng=np.random.default_rng(7))
@@ -224,9 +224,10 @@ def test_the_spread_of_the_share_takes_in_how_far_it_has_moved_lately():
     drifting = update_growth(GrowthState(), np.full(30_000, 0.1), np.diff(0.5 * x + 0.2 * x * x), np.diff(x))
     d = predict(P, T, fit, replace(est, growth=drifting))
     base = growth_share(drifting, d.moving_fraction, math.sqrt(est.filter.cov[2, 2]) / est.filter.mean[2])
-    now = current_share(drifting, T.trend_min_span * math.log(P.eol_friction / P.friction))
+    now = current_share(drifting, T.trend_min_span * math.log(P.eol_friction / P.friction), 1.0).share
     assert now == pytest.approx(0.74, rel=1e-6)
-    assert d.motion_share.mu == math.log(now)
+    # noise-free: the share now is certain, and the median is it
+    assert d.motion_share.mu == pytest.approx(math.log(now), rel=1e-9)
     moved = math.log(now / (drifting.growth / drifting.exposure))  # against the recency-weighted ratio
     assert d.motion_share.sigma == pytest.approx(math.hypot(base.sigma, moved), rel=1e-12)
     assert d.motion_share.sigma > base.sigma + 0.01

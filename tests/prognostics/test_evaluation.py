@@ -56,6 +56,8 @@ def test_three_family_types_never_used_for_tuning_meet_the_accuracy_floor():
         assert r["in_alpha"] >= 0.85, r
         assert r["coverage90"] >= 0.75, r
         assert r["steadiness90"] <= 0.1, r
+        # the mean RUL's median error (-0.2%, +1.4%, -1.0% here)
+        assert abs(r["error_median"]) <= 0.03, r
         # a 0.5 s logger's intervals stay wide longer (type606-03: 0.47); the target is the median
         assert r["rel_width90"] <= 0.6, r
     assert summary["median"]["rel_width90"] <= 0.4

@@ -40,12 +40,16 @@ def _scan(detector: ValveParams, inputs, cuts=()) -> StrokeState:
     return state
 
 
-def test_plateau_speed_gives_the_valve_friction():
-    state = _scan(P, _inputs(P))
+@pytest.mark.parametrize("params", [P, ValveParams(friction=2.0, min_steady_speed=0.1, position_noise=0.4)],
+                         ids=["quiet-sensor", "slow-valve-noisy-sensor"])
+def test_plateau_speed_gives_the_valve_friction(params):
+    """Unbiased also where the sensor noise is a third of a sample's travel: a plateau's last
+    samples outside the margin are there partly by their noise, and are not its end."""
+    state = _scan(params, _inputs(params))
     c = friction_correction(state)
     assert state.runs >= MIN_RUNS
-    assert c.log_ratio == pytest.approx(math.log(P.friction), abs=2e-3)
-    assert 0.0 < c.log_ratio_var < 1e-6
+    assert c.log_ratio == pytest.approx(math.log(params.friction), abs=1e-3)
+    assert 0.0 < c.log_ratio_var < 1e-5  # within 0.3%
 
 
 def test_plateau_speed_gives_the_lumped_friction_when_the_resistance_has_grown():

@@ -139,14 +139,34 @@ def test_current_share_recovers_the_share_now_on_a_known_curve():
     dt, g, e = _curve(40_000, c1, c2)
     state = update_growth(GrowthState(), dt, g, e)
     # the share at the end of the record, not the record's average (0.89 here)
-    assert current_share(state, min_growth=0.05) == pytest.approx(c1 + 2 * c2 * 0.6, rel=1e-6)
+    now = current_share(state, min_growth=0.05, independent_s=60.0)
+    assert now.share == pytest.approx(c1 + 2 * c2 * 0.6, rel=1e-6)
+    assert now.log_var == pytest.approx(0.0, abs=1e-12)  # noise-free: no scatter
     assert np.exp(growth_share(state, PRIOR, friction_log_std=1e-4).mu) < c1 + 2 * c2 * 0.6 - 0.01
 
 
 def test_current_share_of_a_constant_share_waits_for_growth():
     dt, g, e = _curve(40_000, 0.7, 0.0)
     state = update_growth(GrowthState(), dt, g, e)
-    assert current_share(state, min_growth=0.05) == pytest.approx(0.7, rel=1e-6)
+    assert current_share(state, min_growth=0.05, independent_s=60.0).share == pytest.approx(0.7, rel=1e-6)
     # growth of log b so far is 0.42: below a required 0.5 there is no share yet
-    assert current_share(state, min_growth=0.5) is None
-    assert current_share(GrowthState(), min_growth=0.0) is None
+    assert current_share(state, min_growth=0.5, independent_s=60.0) is None
+    assert current_share(GrowthState(), min_growth=0.0, independent_s=60.0) is None
+
+
+def test_current_share_variance_is_the_least_squares_one():
+    """Noisy growth about a known curve, every point independent: the variance of the fitted
+    slope at the end is numpy's least-squares one."""
+    rng = np.random.default_rng(5)
+    n = 5_000
+    x = np.linspace(0.0, 0.6, n + 1)
+    y = 0.8 * x + 0.15 * x * x
+    y[1:] += rng.normal(0.0, 1e-3, n)
+    state = update_growth(GrowthState(), np.full(n, 0.1), np.diff(y), np.diff(x))
+    now = current_share(state, min_growth=0.05, independent_s=0.1)  # one independent point per sample
+    coef, cov = np.polyfit(x[1:], y[1:], 2, cov=True)
+    g = np.array([2 * 0.6, 1.0, 0.0])  # d/dx of (c2 x^2 + c1 x + c0) at x = 0.6
+    slope = float(g @ coef)
+    assert now.share == pytest.approx(slope, rel=1e-9)
+    # polyfit scales by sse / (n - 3); the state counts each point as independent here
+    assert now.log_var * slope**2 == pytest.approx(float(g @ cov @ g), rel=1e-6)
