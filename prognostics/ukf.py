@@ -19,7 +19,7 @@ from numba import njit
 
 from prognostics.errors import ValveModelError
 from prognostics.rul import wear_rate_for_life
-from prognostics.valve import DEG_PER_RAD, FASTMATH, ValveParams, lumped_transition
+from prognostics.valve import DEG_PER_RAD, FASTMATH, ValveParams, lumped_step, lumped_step_shared
 
 N_STATE = 4
 I_THETA, I_OMEGA, I_FRICTION, I_WEAR = range(N_STATE)
@@ -225,9 +225,12 @@ class FilterState:
 
 
 # -- compiled kernels ----------------------------------------------------------------------------
+# The per-sample kernels are inlined into run_filter's loop (inline="always"): a call that passes
+# arrays costs atomic reference-count updates per array, and inlined, the small loops unroll with
+# the state in registers (a third of the core figure's time went to the calls).
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, inline="always")
 def cholesky_lower(a, out):
     """Lower Cholesky factor of an (N_STATE, N_STATE) SPD matrix into ``out``; False if not
     positive definite. (The compiled kernels take their sizes from N_STATE, a compile-time
@@ -278,7 +281,7 @@ def repair_covariance(p):
             p[j, i] = v
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, inline="always")
 def sigma_points(x, p, lam, out, work):
     """Scaled sigma points of N(x, p) into ``out`` (2n+1, n); False if p is not PD.
 
@@ -298,7 +301,7 @@ def sigma_points(x, p, lam, out, work):
     return True
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, inline="always")
 def unscented_update(x, p, q, sig_f, z_deg, r_var, wm, wc, pxz):
     """Prior from propagated sigma points ``sig_f`` (2n+1, n), then the update with the
     position measurement z_deg (eq. 15: y = theta in degrees), in place on x (n,), p (n, n).
@@ -344,7 +347,7 @@ def unscented_update(x, p, q, sig_f, z_deg, r_var, wm, wc, pxz):
             p[b, a] = v
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, inline="always")
 def ukf_step(x, p, q, theta_d, z_deg, r_var, dt, n_sub, model, lam, wm, wc, sig, sig_f, work, vec):
     """One step of the lumped-model filter in place: sigma points of (x, p), propagation over
     dt with ``n_sub`` substeps at set-point theta_d, then the update with z_deg.
@@ -357,9 +360,25 @@ def ukf_step(x, p, q, theta_d, z_deg, r_var, dt, n_sub, model, lam, wm, wc, sig,
     if not ok:
         repair_covariance(p)
         sigma_points(x, p, lam, sig, work)
-    moving_s = lumped_transition(sig[0], theta_d, dt, n_sub, model, sig_f[0])
-    for i in range(1, 2 * N_STATE + 1):
-        lumped_transition(sig[i], theta_d, dt, n_sub, model, sig_f[i])
+    n = N_STATE
+    # the points along the last Cholesky column (n and 2n) differ from the centre only in
+    # log w_b, which does not act on the motion: one trajectory serves the three
+    theta, omega, b, b_lo, b_hi, moving_s = lumped_step_shared(
+        sig[0, 0], sig[0, 1], sig[0, 2], sig[0, 3], sig[n, 3], sig[2 * n, 3], theta_d, dt, n_sub, model)
+    for i in (0, n, 2 * n):
+        sig_f[i, 0] = theta
+        sig_f[i, 1] = omega
+        sig_f[i, 3] = sig[i, 3]
+    sig_f[0, 2] = b
+    sig_f[n, 2] = b_lo
+    sig_f[2 * n, 2] = b_hi
+    for i in range(1, 2 * n):
+        if i != n:  # element-wise: a row view would cost two atomic reference-count updates
+            theta, omega, b, _ = lumped_step(sig[i, 0], sig[i, 1], sig[i, 2], sig[i, 3], theta_d, dt, n_sub, model)
+            sig_f[i, 0] = theta
+            sig_f[i, 1] = omega
+            sig_f[i, 2] = b
+            sig_f[i, 3] = sig[i, 3]
     unscented_update(x, p, q, sig_f, z_deg, r_var, wm, wc, vec)
     return ok, moving_s
 
@@ -434,14 +453,14 @@ def run_filter(x, p, log_rho, converged, t_prev, u_prev, t, theta_d, z_deg, mode
                                     sig, sig_f, work, vec)
             if not ok:
                 repairs += 1
-            finite = True
+            # v * 0 is 0 for a finite v and NaN otherwise: one comparison for all 20 values
+            # (a branch per value costs a fifth of the step)
+            nonfinite = 0.0
             for i in range(n_state):
+                nonfinite += x[i] * 0.0
                 for j in range(n_state):
-                    if not math.isfinite(p[i, j]):
-                        finite = False
-                if not math.isfinite(x[i]):
-                    finite = False
-            if not finite:
+                    nonfinite += p[i, j] * 0.0
+            if not nonfinite == 0.0:
                 # a measurement the model cannot follow (e.g. a command logged late): keep the
                 # damage estimate from before the step and re-acquire position and speed
                 for i in range(n_state):

@@ -310,6 +310,15 @@ def advance_e(theta, omega, friction, resistance, theta_d, h, model, one_e_h):
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
+def _worn_friction(b, w, int_w2):
+    """Friction after one substep of eq. 16 at wear rate ``w``: b * exp(w * integral omega^2)."""
+    # a sigma point far out in log w_b must not overflow b: at most +10% per substep
+    g = min(w * int_w2, 0.1)
+    # exp(g) - 1 by its series when tiny (the usual case: g ~ 1e-5 per sample)
+    return b * (1.0 + g * (1.0 + 0.5 * g * (1.0 + g / 3.0))) if abs(g) < 1e-4 else b * math.exp(g)
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
 def lumped_transition(state, theta_d, dt, n_sub, model, out):
     """Lumped-damage model over one sample period: state [theta, omega, b, log w_b] -> out.
 
@@ -320,10 +329,22 @@ def lumped_transition(state, theta_d, dt, n_sub, model, out):
     Returns the moving time of the trajectory: the substeps that end with |omega| above the
     model's moving threshold, s.
     """
-    theta = state[0]
-    omega = state[1]
-    b = state[2]
-    w = math.exp(state[3])
+    theta, omega, b, moving_s = lumped_step(state[0], state[1], state[2], state[3], theta_d, dt, n_sub, model)
+    out[0] = theta
+    out[1] = omega
+    out[2] = b
+    out[3] = state[3]
+    return moving_s
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def lumped_step(theta, omega, b, log_w_b, theta_d, dt, n_sub, model):
+    """``lumped_transition`` on scalars: returns (theta, omega, b, moving time s) after dt.
+
+    (The filter calls this form: a row view of an array costs two atomic reference-count
+    updates, more than the arithmetic of a sample without a switching.)
+    """
+    w = math.exp(log_w_b)
     r = model[M_RESISTANCE]
     h = dt / n_sub
     tau = model[M_INERTIA] / (b + model[M_MOTOR_CONSTANT] ** 2 / r)
@@ -335,15 +356,39 @@ def lumped_transition(state, theta_d, dt, n_sub, model, out):
         theta, omega, int_w2, _ = advance_e(theta, omega, b_motor, r, theta_d, h, model, one_e)
         if abs(omega) > threshold:
             moving_s += h
-        # a sigma point far out in log w_b must not overflow b: at most +10% per substep
-        g = min(w * int_w2, 0.1)
-        # exp(g) - 1 by its series when tiny (the usual case: g ~ 1e-5 per sample)
-        b = b * (1.0 + g * (1.0 + 0.5 * g * (1.0 + g / 3.0))) if abs(g) < 1e-4 else b * math.exp(g)
-    out[0] = theta
-    out[1] = omega
-    out[2] = b
-    out[3] = state[3]
-    return moving_s
+        b = _worn_friction(b, w, int_w2)
+    return theta, omega, b, moving_s
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def lumped_step_shared(theta, omega, b, log_w_b, log_w_lo, log_w_hi, theta_d, dt, n_sub, model):
+    """``lumped_step`` of a state and of the two states that differ from it only in log w_b
+    (``log_w_lo``, ``log_w_hi``): returns (theta, omega, b, b_lo, b_hi, moving time s).
+
+    The wear rate does not act on the motion over a sample (the motor runs at the friction of
+    the sample's start), so one trajectory serves all three; each result equals ``lumped_step``
+    of its own state.
+    """
+    b_lo = b
+    b_hi = b
+    w = math.exp(log_w_b)
+    w_lo = math.exp(log_w_lo)
+    w_hi = math.exp(log_w_hi)
+    r = model[M_RESISTANCE]
+    h = dt / n_sub
+    tau = model[M_INERTIA] / (b + model[M_MOTOR_CONSTANT] ** 2 / r)
+    one_e = -math.expm1(-h / tau)
+    b_motor = b
+    threshold = model[M_MOVING_THRESHOLD]
+    moving_s = 0.0
+    for _ in range(n_sub):
+        theta, omega, int_w2, _ = advance_e(theta, omega, b_motor, r, theta_d, h, model, one_e)
+        if abs(omega) > threshold:
+            moving_s += h
+        b = _worn_friction(b, w, int_w2)
+        b_lo = _worn_friction(b_lo, w_lo, int_w2)
+        b_hi = _worn_friction(b_hi, w_hi, int_w2)
+    return theta, omega, b, b_lo, b_hi, moving_s
 
 
 @njit(cache=True, fastmath=FASTMATH)

@@ -17,6 +17,7 @@ from prognostics.ukf import (
     initial_filter_state,
     merwe_weights,
     repair_covariance,
+    run_filter,
     sigma_points,
     ukf_step,
     unscented_update,
@@ -220,3 +221,63 @@ def test_a_given_starting_friction_and_wear_rate_centre_the_prior_with_the_tunin
     for bad in ({"friction": 0.0}, {"friction": math.nan}, {"wear_rate": -1e-6}, {"wear_rate": math.inf}):
         with pytest.raises(ValveModelError):
             initial_filter_state(params, tuning, **bad)
+
+
+def _plain_ukf_step(x, p, q, theta_d, z_deg, r_var, dt, n_sub, lam, wm, wc):
+    """The filter step as the pieces compose it, one lumped_transition per sigma point (the oracle
+    of ukf_step's shared propagation and element-wise copies)."""
+    sig, sig_f, work = np.empty((9, 4)), np.empty((9, 4)), np.empty((4, 4))
+    ok = sigma_points(x, p, lam, sig, work)
+    if not ok:
+        repair_covariance(p)
+        sigma_points(x, p, lam, sig, work)
+    moving = lumped_transition(sig[0], theta_d, dt, n_sub, MODEL, sig_f[0])
+    for i in range(1, 9):
+        lumped_transition(sig[i], theta_d, dt, n_sub, MODEL, sig_f[i])
+    unscented_update(x, p, q, sig_f, z_deg, r_var, wm, wc, np.empty(4))
+    return ok, moving
+
+
+@pytest.mark.parametrize("n_sub", [1, 10])
+def test_step_equals_the_plain_composition_of_its_pieces(n_sub):
+    """From a new valve's prior (log w_b spread 2: sigma points decades apart, crossing the
+    deadband at different instants) to a settled filter."""
+    tel = telemetry(300.0, seed=11, fraction=0.7).telemetry
+    theta_d = command_to_setpoint_rad(tel.command_ma)
+    tuning = TUNING.resolve(P)
+    lam, wm, wc = tuning.weights()
+    fs = initial_filter_state(P, tuning)
+    x, p = fs.mean.copy(), fs.cov.copy()
+    x[0] = math.radians(tel.position_deg[0])
+    q = np.diag([tuning.process_noise_position * DT, tuning.process_noise_speed * DT, 1e-14, 1e-8])
+    r_var = P.position_noise**2
+    sig, sig_f, work = np.empty((9, 4)), np.empty((9, 4)), np.empty((4, 4))
+    worst = 0.0
+    for k in range(1, tel.t_s.size):
+        x_ref, p_ref = x.copy(), p.copy()
+        ref = _plain_ukf_step(x_ref, p_ref, q, theta_d[k - 1], tel.position_deg[k], r_var, DT, n_sub, lam, wm, wc)
+        got = ukf_step(x, p, q, theta_d[k - 1], tel.position_deg[k], r_var, DT, n_sub, MODEL, lam, wm, wc,
+                       sig, sig_f, work, np.empty(4))
+        assert got == ref
+        worst = max(worst, float(np.max(np.abs(x - x_ref) / (np.abs(x_ref) + 1e-300))),
+                    float(np.max(np.abs(p - p_ref)) / np.max(np.abs(p_ref))))
+        x, p = x_ref, p_ref  # both go on from the oracle's state
+    assert worst < 1e-13
+
+
+@pytest.mark.parametrize("bad", [math.inf, math.nan])
+def test_a_step_that_is_not_finite_keeps_the_damage_estimate_and_reacquires(bad):
+    tuning = TUNING.resolve(P)
+    lam, wm, wc = tuning.weights()
+    fs = initial_filter_state(P, tuning)
+    x, p = fs.mean.copy(), fs.cov.copy()
+    t = np.arange(4) * DT
+    z = np.array([10.0, 10.0, 10.0, bad])
+    outs = [np.empty(4) for _ in range(7)]
+    _, _, repairs, reacq = run_filter(x, p, fs.log_wear_noise, False, math.nan, 0.5, t, np.full(4, 0.2), z, MODEL,
+                                      tuning.tuning_vector(P.position_noise**2), lam, wm, wc, *outs)
+    _, b_out, w_out, pbb_out, pww_out, dt_out, _ = outs
+    assert (repairs, reacq) == (1, 2)  # the first sample, then the step that went non-finite
+    assert b_out[3] == b_out[2] and w_out[3] == w_out[2] and pbb_out[3] == pbb_out[2] and pww_out[3] == pww_out[2]
+    assert np.all(np.isfinite(b_out)) and np.all(np.isfinite(pww_out)) and dt_out[3] == pytest.approx(DT)
+    assert p[0, 2] == 0.0 and p[1, 3] == 0.0  # position and speed re-acquired, uncorrelated with the damage

@@ -13,6 +13,8 @@ from prognostics.valve import (
     command_to_setpoint_rad,
     drive_voltage,
     full_transition,
+    lumped_step,
+    lumped_step_shared,
     lumped_transition,
     setpoint_to_command_ma,
 )
@@ -146,3 +148,22 @@ def test_result_does_not_depend_on_substeps(theta0, theta_d, omega0, b, n1):
     lumped_transition(s, theta_d, 0.1, 3 * n1 + 1, MODEL, out2)
     assert abs(out1[0] - out2[0]) < 1e-6
     assert abs(out1[1] - out2[1]) < 1e-5
+
+
+@settings(max_examples=60, deadline=None)
+@given(theta0=st.floats(0.0, 1.5), theta_d=st.floats(0.0, 1.5), omega0=st.floats(-0.5, 0.5),
+       b=st.floats(0.6, 3.0), log_w=st.floats(-14.0, -2.0), d_lo=st.floats(-6.0, 0.0), d_hi=st.floats(0.0, 6.0),
+       n_sub=st.sampled_from([1, 2, 10]), dt=st.sampled_from([0.05, 0.1, 0.5]))
+def test_one_trajectory_for_three_wear_rates_equals_three_transitions(theta0, theta_d, omega0, b, log_w, d_lo,
+                                                                        d_hi, n_sub, dt):
+    """The filter's shared propagation of the sigma points that differ only in log w_b (far out
+    too: the +10% cap and the exp branch of the friction growth) against lumped_transition."""
+    th, om, b0, b_lo, b_hi, moving = lumped_step_shared(theta0, omega0, b, log_w, log_w + d_lo, log_w + d_hi,
+                                                        theta_d, dt, n_sub, MODEL)
+    for lw, got_b in ((log_w, b0), (log_w + d_lo, b_lo), (log_w + d_hi, b_hi)):
+        out = np.empty(4)
+        ref_moving = lumped_transition(np.array([theta0, omega0, b, lw]), theta_d, dt, n_sub, MODEL, out)
+        np.testing.assert_allclose([th, om, got_b], out[:3], rtol=1e-14, atol=1e-300)
+        assert out[3] == lw
+        assert moving == ref_moving
+        assert lumped_step(theta0, omega0, b, lw, theta_d, dt, n_sub, MODEL) == (out[0], out[1], out[2], ref_moving)
