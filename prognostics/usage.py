@@ -178,6 +178,12 @@ class GrowthState:
         return cls(**{k: (int(v) if k in ("blocks", "fit_n") else float(v)) for k, v in d.items()})
 
 
+def _sum_of_products(a: np.ndarray, b: np.ndarray) -> float:
+    """sum(a * b), not ``a @ b``: BLAS splits a dot of more than 10,000 samples over threads
+    that then spin for a while, a second core taken from the other requests."""
+    return float(np.sum(a * b))
+
+
 def update_growth(state: GrowthState, dt_usage_s: np.ndarray, growth: np.ndarray,
                   exposure: np.ndarray) -> GrowthState:
     """Add samples: usage seconds ``dt_usage_s`` (n,), the growth of log b over each and the
@@ -204,16 +210,16 @@ def update_growth(state: GrowthState, dt_usage_s: np.ndarray, growth: np.ndarray
     x = (state.total_exposure + np.cumsum(e))[used_k]
     y = (state.total_growth + np.cumsum(g))[used_k]
     xx = x * x
-    return GrowthState(growth=state.growth * keep + float(weight @ g),
-                       exposure=state.exposure * keep + float(weight @ e),
+    return GrowthState(growth=state.growth * keep + _sum_of_products(g, weight),
+                       exposure=state.exposure * keep + _sum_of_products(e, weight),
                        usage_s=used, total_exposure=state.total_exposure + float(e.sum()), block_usage_s=float(cum_u[-1] - su),
                        block_growth=float(cum_g[-1] - sg), block_exposure=float(cum_e[-1] - se),
                        blocks=blocks, block_mean=float(mean), block_m2=float(m2),
                        total_growth=state.total_growth + float(g.sum()), fit_n=state.fit_n + int(x.size),
                        fit_x=state.fit_x + float(x.sum()), fit_xx=state.fit_xx + float(xx.sum()),
-                       fit_x3=state.fit_x3 + float(xx @ x), fit_x4=state.fit_x4 + float(xx @ xx),
-                       fit_y=state.fit_y + float(y.sum()), fit_xy=state.fit_xy + float(x @ y),
-                       fit_xxy=state.fit_xxy + float(xx @ y), fit_yy=state.fit_yy + float(y @ y))
+                       fit_x3=state.fit_x3 + _sum_of_products(xx, x), fit_x4=state.fit_x4 + _sum_of_products(xx, xx),
+                       fit_y=state.fit_y + float(y.sum()), fit_xy=state.fit_xy + _sum_of_products(x, y),
+                       fit_xxy=state.fit_xxy + _sum_of_products(xx, y), fit_yy=state.fit_yy + _sum_of_products(y, y))
 
 
 @dataclass(frozen=True, slots=True)
