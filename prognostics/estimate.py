@@ -331,9 +331,10 @@ def prediction_covariance(params: ValveParams, fs: FilterState, trend: WearTrend
     that level is a tuning choice, not a measured uncertainty. Once the trend has enough
     history, w_b's variance is narrowed to how much the estimate actually wanders about the
     trend line (floored at ``min_wear_rel_std`` of the mean), keeping the filter's correlation;
-    the trend's uncertain slope adds its effect over the rest of the life. The friction's variance is floored at ``min_friction_rel_std``:
-    the lumped model cannot match a valve whose resistance has changed exactly, and near EOL a
-    small bias in b is a large share of the remaining life.
+    the trend's uncertain slope adds its effect over the rest of the life. The friction's
+    variance is floored at ``min_friction_rel_std``: the lumped model cannot match a valve whose
+    resistance has changed exactly, and near EOL a small bias in b is a large share of the
+    remaining life.
     """
     cov = fs.cov[2:4, 2:4].copy()
     var_b = (tuning.min_friction_rel_std * fs.mean[2]) ** 2
@@ -373,8 +374,9 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
     the growth steady full-speed motion at the filter's w_b would give, is the share that
     turns eq. 26's RUL at full motion into usage time whatever the stroke pattern and the
     logger's sample period; the moving fraction is its prior until that growth has been seen.
-    Once the friction has grown by ``trend_min_span`` of its way in ln b, the share is the one
-    where the valve is now (``prognostics.usage.current_share``).
+    Once the friction has grown by ``trend_min_span`` of its way in ln b and the growth record
+    has ``SHARE_MIN_BLOCKS`` blocks, the share leans to the one where the valve is now
+    (``prognostics.usage.current_share``) as far as that one is sure.
     """
     fs = estimate.filter
     fraction = moving_fraction(estimate.usage, tuning.moving_block_s)
@@ -387,9 +389,10 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
     if use_trend and use_trend_line:
         share = growth_share(estimate.growth, fraction, _friction_log_std(fs))
         g = estimate.growth
-        now = current_share(g, tuning.trend_min_span * math.log(params.eol_friction / params.friction),
-                            wear_memory_s(fs, tuning))
-        if now is not None and g.blocks >= SHARE_MIN_BLOCKS and g.growth > 0.0 and g.exposure > 0.0:
+        now = (current_share(g, tuning.trend_min_span * math.log(params.eol_friction / params.friction),
+                             wear_memory_s(fs, tuning))
+               if g.blocks >= SHARE_MIN_BLOCKS and g.growth > 0.0 and g.exposure > 0.0 else None)
+        if now is not None:
             # the share rises as a valve slows and the recency-weighted one lags it: the median
             # leans to the share where the valve is now as far as that one is sure, and how far
             # it lies from the recent average (how far the share moved lately) joins the spread

@@ -48,9 +48,10 @@ class StrokeState:
     run_setpoint_rad: float = math.nan  # the set-point of the run under way
     run_start_t: float = math.nan  # when it took effect
     open: bool = False  # a plateau is being measured
-    t0: float = 0.0  # its first and latest samples: time, position (deg), filter friction
+    t0: float = 0.0  # its first sample: time, position (deg)
     y0_deg: float = 0.0
-    t1: float = 0.0  # the sample two before the latest (the plateau's end if it closes now)
+    t1: float = 0.0  # then its last three samples (time, position, filter friction, usage time):
+    # the one two before the latest is the plateau's end if it closes now
     y1_deg: float = 0.0
     b1: float = 0.0
     u1: float = 0.0  # usage time there

@@ -194,21 +194,22 @@ def update_growth(state: GrowthState, dt_usage_s: np.ndarray, growth: np.ndarray
     used = state.usage_s + float(dt.sum())
     if not dt.size or used <= 0.0:  # no samples, or no usage time yet: nothing to add
         return state
-    cum_u = state.block_usage_s + np.cumsum(dt)
-    cum_g = state.block_growth + np.cumsum(g)
-    cum_e = state.block_exposure + np.cumsum(e)
+    run_u, run_g, run_e = np.cumsum(dt), np.cumsum(g), np.cumsum(e)
+    cum_u = state.block_usage_s + run_u
+    cum_g = state.block_growth + run_g
+    cum_e = state.block_exposure + run_e
     blocks, mean, m2, su, sg, se = _close_blocks(cum_u, cum_g, cum_e, GROWTH_BLOCK_S, state.blocks,
                                                  state.block_mean, state.block_m2)
     # the share drifts as the valve wears (strokes slow down): a sample recorded at usage u
     # weighs (u / U)^RECENCY_POWER at usage U, so old growth fades on a memory that is a fixed
     # share of the record (scale-free), and any split into batches gives the same sums
-    u = state.usage_s + np.cumsum(dt)
+    u = state.usage_s + run_u
     weight = (u / used) ** RECENCY_POWER
     keep = (state.usage_s / used) ** RECENCY_POWER
     # the curve's points: one per usage sample (gaps add none)
     used_k = dt > 0.0
-    x = (state.total_exposure + np.cumsum(e))[used_k]
-    y = (state.total_growth + np.cumsum(g))[used_k]
+    x = (state.total_exposure + run_e)[used_k]
+    y = (state.total_growth + run_g)[used_k]
     xx = x * x
     return GrowthState(growth=state.growth * keep + _sum_of_products(g, weight),
                        exposure=state.exposure * keep + _sum_of_products(e, weight),
@@ -250,12 +251,13 @@ def current_share(state: GrowthState, min_growth: float, independent_s: float) -
     a = np.array([[n, state.fit_x, state.fit_xx], [state.fit_x, state.fit_xx, state.fit_x3],
                   [state.fit_xx, state.fit_x3, state.fit_x4]])
     rhs = np.array([state.fit_y, state.fit_xy, state.fit_xxy])
+    g = np.array([0.0, 1.0, 2.0 * state.total_exposure])
     try:
-        c = np.linalg.solve(a, rhs)
-        g = np.array([0.0, 1.0, 2.0 * state.total_exposure])
-        spread = float(g @ np.linalg.solve(a, g))
+        solved = np.linalg.solve(a, np.column_stack((rhs, g)))  # the coefficients, and a^-1 g
     except np.linalg.LinAlgError:
         return None
+    c = solved[:, 0]
+    spread = float(g @ solved[:, 1])
     share = float(c[1] + 2.0 * c[2] * state.total_exposure)
     if not (share > 0.0 and math.isfinite(share)):
         return None
