@@ -324,17 +324,24 @@ def wear_memory_s(fs: FilterState, tuning: FilterTuning) -> float:
 
 
 def prediction_covariance(params: ValveParams, fs: FilterState, trend: WearTrend, slope: float,
-                          tuning: FilterTuning) -> np.ndarray:
+                          tuning: FilterTuning, *, share_measured: bool = False) -> np.ndarray:
     """Covariance of (b, log w_b) for prediction, (2, 2).
 
     Variance control holds w_b's spread at a set relative level to keep the filter tracking;
     that level is a tuning choice, not a measured uncertainty. Once the trend has enough
     history, w_b's variance is narrowed to how much the estimate actually wanders about the
-    trend line (floored at ``min_wear_rel_std`` of the mean), keeping the filter's correlation;
-    the trend's uncertain slope adds its effect over the rest of the life. The friction's
-    variance is floored at ``min_friction_rel_std``: the lumped model cannot match a valve whose
-    resistance has changed exactly, and near EOL a small bias in b is a large share of the
-    remaining life.
+    trend line, keeping the filter's correlation; the trend's uncertain slope adds its effect
+    over the rest of the life.
+
+    ``share_measured``: the RUL is divided by a growth share measured against the filter's own
+    w_b (``prognostics.usage.growth_share``: observed growth over the growth the filter's rate
+    would give). A rate too high by some factor makes that share low by the same factor, and
+    the prediction depends on their product, so the level of the rate adds nothing the share's
+    spread does not already hold; only the slope's error, which moves the rate ahead of where
+    the growth was seen, stays.
+
+    Floors guard against a spread of zero: ``min_wear_rel_std`` on w_b, ``min_friction_rel_std``
+    on b (the full-voltage runs add their own measured spread to b's, ``predict``).
     """
     cov = fs.cov[2:4, 2:4].copy()
     var_b = (tuning.min_friction_rel_std * fs.mean[2]) ** 2
@@ -347,7 +354,8 @@ def prediction_covariance(params: ValveParams, fs: FilterState, trend: WearTrend
         # filter's memory for w_b.
         independent = max(trend.n * tuning.trend_interval_s / wear_memory_s(fs, tuning), 1.0)
         # the filter carries log w_b: a relative variance of w_b is a variance of log w_b
-        var_log_w = max(resid / fs.wear_rate**2 / independent, tuning.min_wear_rel_std**2)
+        level = 0.0 if share_measured else resid / fs.wear_rate**2 / independent
+        var_log_w = max(level, tuning.min_wear_rel_std**2)
         # the trend's slope is uncertain too: its error moves the mean rate over the rest of
         # the life by half its effect at EOL
         slope_var = trend.slope_var(resid, independent)
@@ -386,9 +394,11 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
     rate = estimate.trend.rate_at(b_mean, slope) if fs.converged else None
     use_trend_line = rate is not None and rate > 0
     share: FractionEstimate | ShareEstimate = fraction
+    share_measured = False
     if use_trend and use_trend_line:
         share = growth_share(estimate.growth, fraction, _friction_log_std(fs))
         g = estimate.growth
+        share_measured = g.growth > 0.0 and g.exposure > 0.0
         now = (current_share(g, tuning.trend_min_span * math.log(params.eol_friction / params.friction),
                              wear_memory_s(fs, tuning))
                if g.blocks >= SHARE_MIN_BLOCKS and g.growth > 0.0 and g.exposure > 0.0 else None)
@@ -403,16 +413,23 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
             share = lognormal_share(mu, math.hypot(share.sigma, moved))
         mean_bw[1] = math.log(rate)
     # the paper's prediction draws from the filter's own covariance
-    cov_bw = prediction_covariance(params, fs, estimate.trend, slope, tuning) if use_trend else fs.cov[2:4, 2:4]
+    cov_bw = (prediction_covariance(params, fs, estimate.trend, slope, tuning, share_measured=share_measured)
+              if use_trend else fs.cov[2:4, 2:4])
     correction = friction_correction(estimate.strokes) if use_trend and use_trend_line else None
     if correction is not None:
         # the friction full-voltage runs give: eq. 18 is exact at steady speed, the lumped
         # model's transients are not once the resistance has grown
         mean_bw[0] = b_mean * math.exp(correction.log_ratio)
         _set_variance(cov_bw, 0, cov_bw[0, 0] + correction.log_ratio_var * mean_bw[0] ** 2)
+    profile = None
+    if use_trend and use_trend_line:
+        # the rate's path ahead, out past the lowest friction drawn (8 standard deviations)
+        b_low = mean_bw[0] - 8.0 * math.sqrt(max(float(cov_bw[0, 0]), 0.0))
+        if 0.0 < b_low < params.eol_friction:
+            profile = estimate.trend.profile(b_mean, slope, math.log(params.eol_friction / b_low))
     dist: RulDistribution = rul_distribution(
         params, surrogate, mean_bw, cov_bw, share, estimate.usage_time_s,
-        trend_slope=slope, rul_cap_s=tuning.rul_cap_s, draws=draws)
+        trend_slope=slope, profile=profile, rul_cap_s=tuning.rul_cap_s, draws=draws)
     # the estimate is usable once the prediction's wear rate comes from the trend line (the
     # filter has converged and its history is long enough); before that it is served, flagged
     usable = use_trend_line

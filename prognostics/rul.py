@@ -50,6 +50,7 @@ N_DRAWS = 1000
 DRAW_SEED = 20150101
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(12)
 _SUMMARY_LEVELS = np.array([0.05, 0.10, 0.50, 0.95])
+_FLAT_PROFILE = np.zeros((2, 2))
 
 
 @lru_cache(maxsize=4)
@@ -93,6 +94,62 @@ def _trend_life(b, w, slope, k, r, vu, b_eol, nodes, weights):
     return half * acc / (vu * vu * k2)
 
 
+@njit(cache=True, fastmath=FASTMATH)
+def _resistance_part(q, delta):
+    """The resistance part n of the lumped rate, in units of the rate at a reference friction, at
+    ``delta`` = ln(b / b_ref) when friction wear makes the share ``q`` of the rate there (0 < q < 1).
+
+    With both wear modes, w = w_b + v and dv / d ln b = 2 w_b v / w (module docstring), so
+    ln(b / b_ref) = ln(n / n_ref) / 2 + (n - n_ref) / (2 q) with n_ref = 1 - q. Newton in ln n;
+    the function is convex and increasing there, so from the right it converges monotonically.
+    """
+    n_ref = 1.0 - q
+    u = math.log(n_ref) + 2.0 * max(delta, 0.0)  # ignores the linear term: at or right of the root
+    for _ in range(60):
+        e = math.exp(u)
+        g = 0.5 * (u - math.log(n_ref)) + (e - n_ref) / (2.0 * q) - delta
+        step = g / (0.5 + e / (2.0 * q))
+        u -= step
+        if abs(step) < 1e-13:
+            break
+    return math.exp(u)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _profile_table(q, start, span, offset, out):
+    """log of the rate, in units of the rate at the reference friction, plus ``offset``, on a
+    uniform grid of ln(b' / b) from 0 to span into out, for a valve whose current friction b lies
+    ``start`` above the reference one in ln b."""
+    m = out.shape[0]
+    for j in range(m):
+        out[j] = math.log(q + _resistance_part(q, start + span * j / (m - 1))) + offset
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _profile_life(b, w, span, log_ratio, k, r, vu, b_eol, nodes, weights):
+    """RUL_100% when the wear rate from ``b`` on is w times exp(log_ratio) at ln(b' / b)
+    (log_ratio (m,) tabulated from 0 to span, held beyond): Gauss-Legendre on [b, b_eol]."""
+    if w <= 0.0:
+        return math.inf
+    lo = min(b, b_eol)
+    half = 0.5 * (b_eol - lo)
+    k2 = k * k
+    m = log_ratio.shape[0]
+    step = span / (m - 1)
+    acc = 0.0
+    for i in range(nodes.shape[0]):
+        x = lo + half * (1.0 + nodes[i])
+        pos = math.log(x / lo) / step
+        if pos >= m - 1:
+            lr = log_ratio[m - 1]
+        else:
+            j = int(pos)
+            lr = log_ratio[j] + (pos - j) * (log_ratio[j + 1] - log_ratio[j])
+        c = k2 + x * r
+        acc += weights[i] * c * c / (w * math.exp(lr) * x)
+    return half * acc / (vu * vu * k2)
+
+
 @njit(cache=True)
 def _quasi_steady_many(b, k, r, vu, b_eol):
     out = np.empty(b.shape[0])
@@ -129,10 +186,51 @@ def trend_life_integral(params: ValveParams, b: np.ndarray, w: np.ndarray, slope
                        params.eol_friction, _GL_NODES, _GL_WEIGHTS)
 
 
+def profile_life_integral(params: ValveParams, b: np.ndarray, w: np.ndarray, log_ratio: np.ndarray,
+                          span: float) -> np.ndarray:
+    """RUL_100% when the wear rate from each b on is w times exp(log_ratio) at ln(b' / b)
+    (log_ratio tabulated on a uniform grid from 0 to ``span``, held beyond), shape (m,)."""
+    b = np.ascontiguousarray(np.atleast_1d(b), dtype=np.float64)
+    w = np.ascontiguousarray(np.broadcast_to(w, b.shape), dtype=np.float64)
+    table = np.ascontiguousarray(log_ratio, dtype=np.float64)
+    return np.array([_profile_life(b[i], w[i], float(span), table, params.motor_constant, params.resistance,
+                                   params.supply_voltage, params.eol_friction, _GL_NODES, _GL_WEIGHTS)
+                     for i in range(b.size)])
+
+
 def wear_rate_for_life(params: ValveParams, life_motion_s: float) -> float:
     """Lumped wear rate that takes a new valve to EOL in ``life_motion_s`` of continuous
     full-speed motion (eq. 26's quasi-steady form), s/rad^2."""
     return float(quasi_steady_life_integral(params, np.array([params.friction]))[0] / life_motion_s)
+
+
+PROFILE_POINTS = 33  # grid of the rate's profile ahead (linear in its log: under 1e-5 off)
+
+
+def friction_wear_shares(rate: float, slope: float) -> tuple[float, float]:
+    """The two shares q of the lumped wear rate due to friction wear that give the trend's
+    ``slope`` d w / d ln b = 2 q (1 - q) w at ``rate`` w (0 < slope; both 1/2 where the slope is
+    w / 2 or more): friction wear leading (q >= 1/2), then resistance wear leading (q = 1 - that).
+
+    The line through the history cannot tell them apart (its curvature, which could, drowns in
+    the filter's scatter), and they part ahead: where friction leads the resistance part is
+    small and grows fastest. On noise-free lives of the tuning family (family 101) the right root
+    took the rate's growth to EOL within 0.5%, the wrong one 2-3% short or up to 9% long, the
+    straight line 0.5-11% long. The prediction draws from both.
+    """
+    root = 0.5 * math.sqrt(max(1.0 - 2.0 * slope / rate, 0.0))
+    return 0.5 + root, 0.5 - root
+
+
+@dataclass(frozen=True, slots=True)
+class RateProfile:
+    """The lumped wear rate ahead of the current friction b, relative to the trend's rate there
+    (``WearTrend.rate_at``): log(rate(b') / rate(b)) on a uniform grid of ln(b' / b) from 0 to
+    ``span`` (held beyond), for each of the two wear-mode splits the trend allows
+    (``friction_wear_shares``); the draws alternate between them."""
+
+    span: float
+    log_ratio: np.ndarray  # (2, PROFILE_POINTS): friction wear leading, resistance wear leading
 
 
 @dataclass(frozen=True, slots=True)
@@ -168,11 +266,28 @@ class WearTrend:
         return cov / var_x
 
     def rate_at(self, b: float, slope: float) -> float | None:
-        """The trend line's wear rate at friction ``b`` (None until 30 points)."""
+        """The trend's wear rate at friction ``b`` (None until 30 points): where the slope is
+        positive, the mean of the two paths both wear modes allow (``friction_wear_shares``)
+        from the history's centroid; along the line otherwise (a falling rate, which neither
+        wear mode gives, is the history's noise)."""
         if self.n < 30:
             return None
         mx, mw, _, _, _ = self._moments()
+        if slope > 0.0 and mw > 0.0:
+            return mw * sum(q + _resistance_part(q, math.log(b) - mx) for q in friction_wear_shares(mw, slope)) / 2.0
         return mw + slope * (math.log(b) - mx)
+
+    def profile(self, b: float, slope: float, span: float) -> RateProfile | None:
+        """How the rate changes from friction ``b`` on, out to ``span`` in ln b; None where the
+        prediction's rate is constant or follows the line (slope <= 0, or under 30 points)."""
+        rate = self.rate_at(b, slope)
+        if rate is None or not slope > 0.0 or not span > 0.0 or not rate > 0.0:
+            return None
+        mx, mw, _, _, _ = self._moments()
+        table = np.empty((2, PROFILE_POINTS))
+        for row, q in enumerate(friction_wear_shares(mw, slope)):
+            _profile_table(q, math.log(b) - mx, span, math.log(mw / rate), table[row])
+        return RateProfile(span=span, log_ratio=table)
 
     def slope_var(self, residual_var: float, independent: float) -> float | None:
         """Variance of the slope's estimate from ``independent`` stretches of history whose
@@ -276,7 +391,7 @@ def _summary(x, levels, out):
 
 @njit(cache=True, nogil=True, fastmath=FASTMATH)
 def _rul_draws(mean_b, mean_log_w, chol, z, u, f_p, f_q, coef, domain, use_surrogate, model, omega_min,
-               b_eol, slope, cap, nodes, weights, levels, stats):
+               b_eol, slope, use_profile, span, log_ratio, cap, nodes, weights, levels, stats):
     """The draw loop of ``rul_distribution``; fills stats (2, 1 + len(levels)) for RUL_100% and
     RUL, returns (in-domain count, unbounded count, speed mean, speed std)."""
     k = model[M_MOTOR_CONSTANT]
@@ -300,10 +415,15 @@ def _rul_draws(mean_b, mean_log_w, chol, z, u, f_p, f_q, coef, domain, use_surro
                 inside += 1
             else:  # Algorithm 1 directly: never extrapolate the fit
                 x = simulate_to_eol(b, w, model, omega_min, cap)
-            if slope != 0.0:
+            if use_profile or slope != 0.0:
                 # the constant-rate life this scales; 0 when w overflowed (a draw far in the tail)
                 constant = _quasi_steady_life(b, k, r, vu, b_eol) / w
-                ratio = _trend_life(b, w, slope, k, r, vu, b_eol, nodes, weights) / constant if constant > 0.0 else math.inf
+                if not constant > 0.0:
+                    ratio = math.inf
+                elif use_profile:  # the two wear-mode splits on alternate draws
+                    ratio = _profile_life(b, w, span, log_ratio[i % 2], k, r, vu, b_eol, nodes, weights) / constant
+                else:
+                    ratio = _trend_life(b, w, slope, k, r, vu, b_eol, nodes, weights) / constant
                 x = x * ratio if math.isfinite(ratio) else cap
         x = min(x, cap)
         rul100[i] = x
@@ -337,12 +457,14 @@ def _cholesky_2x2(cov: np.ndarray) -> np.ndarray:
 
 def rul_distribution(params: ValveParams, surrogate: SurrogateFit | None, mean_bw: np.ndarray,
                      cov_bw: np.ndarray, fraction: FractionEstimate | ShareEstimate, usage_time_s: float, *,
-                     trend_slope: float = 0.0, rul_cap_s: float = 1e9,
+                     trend_slope: float = 0.0, profile: RateProfile | None = None, rul_cap_s: float = 1e9,
                      draws: tuple[np.ndarray, np.ndarray] | None = None) -> RulDistribution:
     """Map N(mean_bw, cov_bw) over (b, log w_b) and the moving-fraction posterior to RUL.
 
     mean_bw (2,), cov_bw (2, 2) as the filter carries them (w_b through its logarithm, so
-    every draw wears); ``draws`` are (z (m, 2) standard normals, u (m,) uniforms).
+    every draw wears); ``draws`` are (z (m, 2) standard normals, u (m,) uniforms). The rate
+    ahead follows ``profile`` (each draw's rate scaled along it) when one is given, else the
+    line w + trend_slope ln(b' / b) (constant for a zero slope).
     """
     z, u = draws if draws is not None else standard_draws()
     chol = _cholesky_2x2(cov_bw)
@@ -354,8 +476,9 @@ def rul_distribution(params: ValveParams, surrogate: SurrogateFit | None, mean_b
     stats = np.empty((2, 1 + _SUMMARY_LEVELS.size))
     inside, unbounded, speed_mean, speed_std = _rul_draws(
         float(mean_bw[0]), float(mean_bw[1]), np.ascontiguousarray(chol), z, u, f_p, f_q, coef, domain, use,
-        params.model_vector(), params.min_steady_speed, params.eol_friction, float(trend_slope), float(rul_cap_s),
-        _GL_NODES, _GL_WEIGHTS, _SUMMARY_LEVELS, stats)
+        params.model_vector(), params.min_steady_speed, params.eol_friction, float(trend_slope), profile is not None,
+        profile.span if profile is not None else 1.0, profile.log_ratio if profile is not None else _FLAT_PROFILE,
+        float(rul_cap_s), _GL_NODES, _GL_WEIGHTS, _SUMMARY_LEVELS, stats)
     full, corrected = (Summary(*map(float, row)) for row in stats)
     m = z.shape[0]
     return RulDistribution(

@@ -71,8 +71,8 @@ class FilterTuning:
     trend_interval_s: float = 10.0  # usage time between wear-trend samples, s
     trend_warmup_s: float = 600.0  # usage time after convergence before the trend records, s
     trend_min_span: float = 0.1  # friction span (share of new-to-EOL) before the trend is used
-    min_wear_rel_std: float = 0.03  # floor of w_b's relative std used for prediction
-    min_friction_rel_std: float = 0.003  # floor of b's relative std used for prediction
+    min_wear_rel_std: float = 0.005  # floor of w_b's relative std used for prediction
+    min_friction_rel_std: float = 0.001  # floor of b's relative std used for prediction
     rul_cap_s: float = 1.0e9  # RUL reported for draws that never reach EOL, s
 
     def __post_init__(self) -> None:

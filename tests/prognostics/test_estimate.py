@@ -259,3 +259,40 @@ def test_the_friction_full_voltage_runs_give_moves_the_prediction():
     assert shifted.rul_full_motion_s.p50 / plain.rul_full_motion_s.p50 == pytest.approx(expected, rel=5e-3)
     assert expected < 0.97
     assert shifted.friction_mean == plain.friction_mean  # the filter's own friction is reported
+
+
+def test_a_measured_share_leaves_only_the_slopes_error_in_the_rate():
+    """The share is observed growth over the growth the filter's w_b gives, so the prediction
+    depends on their product: with the share measured, the rate's variance for prediction is the
+    slope's term alone (floored), not the line's level as well; b's row is untouched and the
+    filter's correlation kept."""
+    from prognostics.estimate import prediction_covariance, wear_memory_s
+    from prognostics.rul import WearTrend
+
+    longer = simulate(Scenario("s", 2e-3, 0.0, 0.7, duration_s=2400.0), P, rng=np.random.default_rng(7))
+    est = run(initial_estimate(P, T), longer.telemetry, [])
+    fs, tr = est.filter, est.trend
+    # a history whose w_b rises along ln b and scatters about the line
+    rng = np.random.default_rng(3)
+    lb = np.linspace(math.log(P.friction), math.log(P.friction) + 0.4, 400)
+    w = fs.wear_rate * (1.0 + 0.3 * (lb - lb[-1])) * (1.0 + 0.05 * rng.standard_normal(lb.size))
+    tr = WearTrend().add(np.exp(lb), w, 0.0)
+    tuning = replace(T, min_wear_rel_std=1e-6).resolve(P)
+    slope = tr.slope(P, tuning.trend_min_span)
+    assert slope > 0
+    resid = tr.residual_wear_var(slope)
+    independent = max(tr.n * tuning.trend_interval_s / wear_memory_s(fs, tuning), 1.0)
+    reach = 0.5 * math.log(P.eol_friction / fs.mean[2]) / fs.wear_rate
+    slope_term = tr.slope_var(resid, independent) * reach * reach
+    level = resid / fs.wear_rate**2 / independent
+    assert level > 100 * tuning.min_wear_rel_std**2 and slope_term > 100 * tuning.min_wear_rel_std**2
+    apart = prediction_covariance(P, fs, tr, slope, tuning)
+    joint = prediction_covariance(P, fs, tr, slope, tuning, share_measured=True)
+    assert apart[1, 1] == pytest.approx(level + slope_term, rel=1e-9)
+    assert joint[1, 1] == pytest.approx(tuning.min_wear_rel_std**2 + slope_term, rel=1e-12)
+    assert joint[0, 0] == apart[0, 0]
+    corr = lambda c: c[0, 1] / math.sqrt(c[0, 0] * c[1, 1])  # noqa: E731
+    assert corr(joint) == pytest.approx(corr(fs.cov[2:4, 2:4]), rel=1e-9)
+    # the floor still holds where the slope is certain
+    floored = prediction_covariance(P, fs, tr, 0.0, replace(tuning, min_wear_rel_std=0.1), share_measured=True)
+    assert floored[1, 1] == pytest.approx(0.1**2, rel=1e-12)  # narrowed from the filter's, never widened

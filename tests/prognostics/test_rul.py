@@ -104,15 +104,85 @@ def test_trend_recovers_a_wear_law_linear_in_log_friction():
     assert WearTrend.from_dict(trend.to_dict()) == trend
 
 
-def test_trend_line_recovers_a_known_wear_law_from_noise_free_history():
-    """w_b(b) = 1e-3 + 2e-3 ln b: the line's rate at any friction is the law's."""
+def test_a_falling_trend_follows_its_line():
+    """w_b(b) = 2e-3 - 5e-4 ln b, a fall neither wear mode gives: the line's rate at any friction
+    is the law's, and the prediction has no profile (it follows the line)."""
     b = np.linspace(1.0, 1.6, 300)
-    trend = WearTrend().add(b, 1e-3 + 2e-3 * np.log(b), 0.0)
+    trend = WearTrend().add(b, 2e-3 - 5e-4 * np.log(b), 0.0)
     slope = trend.slope(P, 0.1)
+    assert slope == pytest.approx(-5e-4, rel=1e-9)
     for at in (1.0, 1.3, 1.9):
-        assert trend.rate_at(at, slope) == pytest.approx(1e-3 + 2e-3 * np.log(at), rel=1e-9)
+        assert trend.rate_at(at, slope) == pytest.approx(2e-3 - 5e-4 * np.log(at), rel=1e-9)
+    assert trend.profile(1.6, slope, 0.5) is None
     assert trend.residual_wear_var(slope) == pytest.approx(0.0, abs=1e-18)
     assert WearTrend().add(b[:29], b[:29], 0.0).rate_at(1.0, 0.0) is None  # too few points
+
+
+def _both_modes_path(q0: float, x: np.ndarray) -> np.ndarray:
+    """Oracle: the lumped rate (units of its start) along ln b from x[0] with friction wear the
+    share q0 there, by RK4 on dv/dx = 2 w_b v / (w_b + v) (module docstring of prognostics.rul)."""
+    wb, v = q0, np.empty_like(x)
+    v[0] = 1.0 - q0
+    f = lambda q: 2.0 * wb * q / (wb + q)  # noqa: E731
+    for i in range(1, x.size):
+        h, y = x[i] - x[i - 1], v[i - 1]
+        k1 = f(y); k2 = f(y + h / 2 * k1); k3 = f(y + h / 2 * k2); k4 = f(y + h * k3)  # noqa: E702
+        v[i] = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return wb + v
+
+
+@pytest.mark.parametrize("q0, row", [(0.75, 0), (0.3, 1)])
+def test_trend_recovers_the_path_both_wear_modes_give_from_noise_free_history(q0, row):
+    """A noise-free history of a valve wearing both ways (friction wear q0 of the rate at first):
+    one of the two splits the trend allows is the valve's own, and its profile ahead follows the
+    true rate to EOL; the RUL along it matches direct integration of the true path."""
+    from prognostics.rul import friction_wear_shares, profile_life_integral
+
+    x = np.linspace(0.0, 1.2, 120_001)
+    w = 1e-3 * _both_modes_path(q0, x)
+    seen = x <= 0.3
+    trend = WearTrend().add(np.exp(x[seen][::100]), w[seen][::100], 0.0)
+    slope = trend.slope(P, 0.1)
+    b_now = float(np.exp(x[seen][-1]))
+    rate = trend.rate_at(b_now, slope)
+    assert rate == pytest.approx(w[seen][-1], rel=5e-3)
+    centroid = float(np.mean(x[seen][::100]))
+    q_true = q0 * 1e-3 / np.interp(centroid, x, w)
+    # the split at the history's centroid, from the line's mean rate there and its slope
+    assert friction_wear_shares(float(np.mean(w[seen][::100])), slope)[row] == pytest.approx(q_true, abs=0.01)
+    profile = trend.profile(b_now, slope, 0.9)
+    ahead = x >= x[seen][-1]
+    true_log_ratio = np.log(np.interp(x[seen][-1] + np.linspace(0.0, 0.9, 33), x, w) / rate)
+    np.testing.assert_allclose(profile.log_ratio[row], true_log_ratio, atol=0.01)
+    # the RUL along the valve's own split against the true path, to a friction 0.9 up in ln b
+    params = ValveParams(friction=b_now, min_steady_speed=float(P.steady_speed(b_now * np.exp(0.9))))
+    xs = x[ahead & (x <= x[seen][-1] + 0.9)]
+    direct = np.trapezoid(1.0 / (np.interp(xs, x, w) * params.steady_speed(np.exp(xs)) ** 2), xs)
+    life = profile_life_integral(params, np.array([b_now]), np.array([rate]), profile.log_ratio[row], profile.span)[0]
+    assert life == pytest.approx(direct, rel=0.01)
+    other = profile_life_integral(params, np.array([b_now]), np.array([rate]), profile.log_ratio[1 - row],
+                                  profile.span)[0]
+    assert abs(other / direct - 1.0) > abs(life / direct - 1.0)
+
+
+def test_the_profile_table_integrates_like_the_path_itself():
+    """The tabulated profile (33 points, linear in its log) against the rate computed at every
+    node: the lives agree to 1e-5."""
+    from prognostics.rul import PROFILE_POINTS, _profile_table, _resistance_part
+
+    q, span = 0.7, 0.9
+    table = np.empty(PROFILE_POINTS)
+    _profile_table(q, 0.0, span, 0.0, table)
+    params = ValveParams(min_steady_speed=float(P.steady_speed(P.friction * np.exp(span))))
+    xs = np.linspace(0.0, span, 200_001)
+    rate = np.array([q + _resistance_part(q, d) for d in xs[::1000]])
+    rate = np.interp(xs, xs[::1000], rate)
+    exact = np.array([q + _resistance_part(q, d) for d in xs[::50]])
+    direct = np.trapezoid(1.0 / (np.interp(xs, xs[::50], exact) * params.steady_speed(P.friction * np.exp(xs)) ** 2),
+                          xs)
+    from prognostics.rul import profile_life_integral
+    life = profile_life_integral(params, np.array([P.friction]), np.array([1.0]), table, span)[0]
+    assert life == pytest.approx(direct, rel=1e-5)
 
 
 def test_slope_variance_is_the_least_squares_one():
