@@ -423,6 +423,13 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
         _set_variance(cov_bw, 0, cov_bw[0, 0] + correction.log_ratio_var * mean_bw[0] ** 2)
     profile = None
     if use_trend and use_trend_line:
+        # the spreads above each count their error at its plausible size and as if independent
+        # of the others; a tracking prognosis scales them all by what was realized against the
+        # simulator's truth (``interval_scale``)
+        scale = tuning.interval_scale
+        cov_bw *= scale * scale
+        if isinstance(share, ShareEstimate):
+            share = lognormal_share(share.mu, scale * share.sigma)
         # the rate's path ahead, out past the lowest friction drawn (8 standard deviations)
         b_low = mean_bw[0] - 8.0 * math.sqrt(max(float(cov_bw[0, 0]), 0.0))
         if 0.0 < b_low < params.eol_friction:

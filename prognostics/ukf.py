@@ -73,6 +73,7 @@ class FilterTuning:
     trend_min_span: float = 0.1  # friction span (share of new-to-EOL) before the trend is used
     min_wear_rel_std: float = 0.005  # floor of w_b's relative std used for prediction
     min_friction_rel_std: float = 0.001  # floor of b's relative std used for prediction
+    interval_scale: float = 0.8  # realized over modelled spread of a tracking prognosis (see predict)
     rul_cap_s: float = 1.0e9  # RUL reported for draws that never reach EOL, s
 
     def __post_init__(self) -> None:
@@ -87,7 +88,8 @@ class FilterTuning:
                     "initial_speed_std", "process_noise_position", "process_noise_speed",
                     "target_spread_initial", "target_spread_final", "spread_gain",
                     "initial_wear_noise", "gap_s", "max_substep_s", "sigma_alpha",
-                    "moving_block_s", "trend_interval_s", "trend_warmup_s", "min_wear_rel_std", "min_friction_rel_std", "rul_cap_s")
+                    "moving_block_s", "trend_interval_s", "trend_warmup_s", "min_wear_rel_std", "min_friction_rel_std", "interval_scale",
+                    "rul_cap_s")
         for name in positive:
             if getattr(self, name) is not None and getattr(self, name) <= 0:
                 raise ValveModelError(f"tuning {name} must be positive, was {getattr(self, name)!r}",

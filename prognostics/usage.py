@@ -194,7 +194,13 @@ def update_growth(state: GrowthState, dt_usage_s: np.ndarray, growth: np.ndarray
     used = state.usage_s + float(dt.sum())
     if not dt.size or used <= 0.0:  # no samples, or no usage time yet: nothing to add
         return state
-    run_u, run_g, run_e = np.cumsum(dt), np.cumsum(g), np.cumsum(e)
+    run_u = np.cumsum(dt)
+    if state.usage_s <= 0.0:
+        # samples before the first usage second add nothing, however the batches were cut
+        # (a batch of them alone returns the state unchanged above)
+        before = run_u <= 0.0
+        g, e = np.where(before, 0.0, g), np.where(before, 0.0, e)
+    run_g, run_e = np.cumsum(g), np.cumsum(e)
     cum_u = state.block_usage_s + run_u
     cum_g = state.block_growth + run_g
     cum_e = state.block_exposure + run_e

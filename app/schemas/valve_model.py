@@ -59,6 +59,8 @@ TUNING_BOUNDS: dict[str, tuple[float, float, str]] = {
     "trend_min_span": (0.0, 1.0, "friction span (share of new-to-EOL) before the trend is used"),
     "min_wear_rel_std": (1e-4, 1.0, "floor of w_b's relative std used for prediction"),
     "min_friction_rel_std": (1e-5, 1.0, "floor of b's relative std used for prediction"),
+    "interval_scale": (0.1, 5.0, "scale of a tracking prognosis's spreads: realized over modelled, "
+                       "from the scorecard's coverage"),
     "rul_cap_s": (1.0, 1e12, "RUL reported for draws that never reach EOL, s"),
 }
 DERIVED_TUNING = ("initial_wear_rate", "process_noise_speed")

@@ -229,13 +229,14 @@ def test_the_spread_of_the_share_takes_in_how_far_it_has_moved_lately():
     # noise-free: the share now is certain, and the median is it
     assert d.motion_share.mu == pytest.approx(math.log(now), rel=1e-9)
     moved = math.log(now / (drifting.growth / drifting.exposure))  # against the recency-weighted ratio
-    assert d.motion_share.sigma == pytest.approx(math.hypot(base.sigma, moved), rel=1e-12)
-    assert d.motion_share.sigma > base.sigma + 0.01
+    # (a tracking prognosis scales its spreads by interval_scale)
+    assert d.motion_share.sigma == pytest.approx(T.interval_scale * math.hypot(base.sigma, moved), rel=1e-12)
+    assert d.motion_share.sigma > T.interval_scale * (base.sigma + 0.01)
     # a steady share (0.6 all along) leaves the spread as it was
     steady = update_growth(GrowthState(), np.full(30_000, 0.1), np.diff(0.6 * x), np.diff(x))
     s = predict(P, T, fit, replace(est, growth=steady))
     base = growth_share(steady, s.moving_fraction, math.sqrt(est.filter.cov[2, 2]) / est.filter.mean[2])
-    assert s.motion_share.sigma == pytest.approx(base.sigma, rel=1e-6)
+    assert s.motion_share.sigma == pytest.approx(T.interval_scale * base.sigma, rel=1e-6)
     assert s.motion_share.mu == pytest.approx(math.log(0.6), abs=1e-6)
 
 
