@@ -4,11 +4,13 @@ tests know all of them."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 from pydantic import BaseModel, ConfigDict, Field
+from starlette.routing import BaseRoute
 
 
 class ErrorItem(BaseModel):
@@ -55,16 +57,18 @@ def _declare(operation: dict[str, Any], codes: tuple[int, ...]) -> None:
         entry["content"] = {"application/json": {"schema": _REF}}
 
 
-def install(app: FastAPI) -> None:
+def install(app: FastAPI, *, routes: Sequence[BaseRoute] | None = None) -> None:
     """Replace ``app.openapi`` with one that declares the statuses the request guard and the
     error handlers answer for every operation: 401/403/429 where a key is needed, 429 on the
-    open /session (failed keys), 413/415 where there is a body, 422 wherever there is input."""
+    open /session (failed keys), 413/415 where there is a body, 422 wherever there is input.
+    ``routes`` are documented in their order (default: the app's routes)."""
 
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is not None:
             return app.openapi_schema
         schema = get_openapi(title=app.title, version=app.version, summary=app.summary,
-                             description=app.description, routes=app.routes)
+                             description=app.description,
+                             routes=app.routes if routes is None else list(routes))
         schema.setdefault("components", {}).setdefault("schemas", {})["ErrorOut"] = \
             ErrorOut.model_json_schema(ref_template="#/components/schemas/{model}")
         defs = schema["components"]["schemas"]["ErrorOut"].pop("$defs", {})
