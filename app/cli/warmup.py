@@ -9,7 +9,9 @@ import argparse
 def cmd_warmup(_args: argparse.Namespace) -> int:
     from prognostics.warmup import warm_up
 
-    print(f"compiled kernels ready in {warm_up():.1f} s")
+    from app.services.ne107 import compile_travel_check
+
+    print(f"compiled kernels ready in {warm_up() + compile_travel_check():.1f} s")
     return 0
 
 

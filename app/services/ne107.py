@@ -5,6 +5,7 @@ reasons, the per-model rules it applies, and the travel tracking carried from ba
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, fields, replace
 from datetime import datetime
@@ -13,7 +14,8 @@ from typing import Any, Literal
 
 import numpy as np
 from prognostics.quantile_interpolation import interpolation_weight
-from prognostics.valve import command_to_setpoint_rad
+from numba import njit
+from prognostics.valve import COMMAND_MIN_MA, COMMAND_SPAN_MA, FULL_STROKE_RAD, command_to_setpoint_rad
 
 Category = Literal["failure", "check_function", "out_of_specification", "maintenance_required", "good"]
 # most severe first (NE 107's order of priority); the index is the category's rank
@@ -130,7 +132,77 @@ def check_travel(state: TravelState, t_s: np.ndarray, command_ma: np.ndarray, po
     ``max(travel_deviation_deg, deadband)`` from the commanded set-point (eq. 12). A run lasts
     from its first deviating sample to the first sample back within the limit (or the batch's
     last sample); a run that moved less than ``no_movement_deg`` for ``no_movement_s`` is no
-    movement when commanded. Vectorized over the runs (this runs for every batch)."""
+    movement when commanded. One compiled pass over the samples (this runs for every batch);
+    ``check_travel_reference`` is the same check in array operations."""
+    carried = state.since_t is not None
+    if t_s.size == 0:
+        return TravelCheck(0.0, False, state)
+    limit_deg = max(rules.travel_deviation_deg, math.degrees(deadband_rad))
+    deviated, deviation_s, no_movement, open_run, since_t, lo, hi = _travel_runs(
+        np.ascontiguousarray(t_s, dtype=np.float64), np.ascontiguousarray(command_ma, dtype=np.float64),
+        np.ascontiguousarray(position_deg, dtype=np.float64), limit_deg, carried,  # one signature: C arrays
+        state.since_t if carried else 0.0, state.position_min_deg, state.position_max_deg,
+        rules.no_movement_s, rules.no_movement_deg)
+    if not carried and not deviated:
+        return TravelCheck(0.0, False, TravelState())
+    return TravelCheck(deviation_s, no_movement, TravelState(since_t, lo, hi) if open_run else TravelState())
+
+
+def compile_travel_check() -> float:
+    """Load (or compile) the travel check's kernel before requests arrive; returns seconds."""
+    started = time.perf_counter()
+    check_travel(TravelState(), np.array([0.0, 1.0]), np.array([4.0, 20.0]), np.zeros(2), 0.02, StatusRules())
+    return time.perf_counter() - started
+
+
+_SETPOINT_DEG_PER_MA = (COMMAND_MIN_MA, COMMAND_SPAN_MA, FULL_STROKE_RAD, 180.0 / math.pi)
+
+
+@njit(cache=True)
+def _travel_runs(t, u, y, limit_deg, carried, since_t, carried_min, carried_max, no_movement_s, no_movement_deg):
+    """The deviation runs of ``check_travel`` in one pass over t, u, y (shape (n,), n >= 1) ->
+    (any sample deviated, longest run s, no movement, last run open, its start t, its position
+    min and max). Each operation as the array form does it (eq. 12, then degrees), so every
+    result is bit-for-bit that of ``check_travel_reference``."""
+    u_min, u_span, full, deg = _SETPOINT_DEG_PER_MA
+    in_run = carried
+    start, lo, hi = since_t, carried_min, carried_max
+    deviated = False
+    longest = -np.inf
+    no_movement = False
+    for i in range(t.size):
+        setpoint_deg = (u[i] - u_min) / u_span * full * deg
+        dev = abs(setpoint_deg - y[i]) > limit_deg
+        if dev:
+            deviated = True
+            if in_run:
+                if not y[i] >= lo:  # fmin / fmax: a NaN bound takes the sample
+                    lo = y[i]
+                if not y[i] <= hi:
+                    hi = y[i]
+            else:
+                in_run, start, lo, hi = True, t[i], y[i], y[i]
+        elif in_run:  # back within the limit: the run ends at this sample
+            in_run = False
+            duration = t[i] - start
+            longest = max(longest, duration)
+            no_movement = no_movement or (duration >= no_movement_s and hi - lo < no_movement_deg)
+    if in_run:  # still deviating at the last sample
+        duration = t[t.size - 1] - start
+        longest = max(longest, duration)
+        no_movement = no_movement or (duration >= no_movement_s and hi - lo < no_movement_deg)
+    return deviated, longest, no_movement, in_run, start, lo, hi
+
+
+def check_travel_reference(state: TravelState, t_s: np.ndarray, command_ma: np.ndarray, position_deg: np.ndarray,
+                 deadband_rad: float, rules: StatusRules) -> TravelCheck:
+    """Deviation runs of one batch (arrays of shape (n,), t increasing, loop-fault samples
+    already removed): a sample deviates when the position is more than
+    ``max(travel_deviation_deg, deadband)`` from the commanded set-point (eq. 12). A run lasts
+    from its first deviating sample to the first sample back within the limit (or the batch's
+    last sample); a run that moved less than ``no_movement_deg`` for ``no_movement_s`` is no
+    movement when commanded. Vectorized over the runs: the oracle of ``check_travel``'s
+    compiled pass (tests)."""
     carried = state.since_t is not None
     if t_s.size == 0:
         return TravelCheck(0.0, False, state)
@@ -157,6 +229,7 @@ def check_travel(state: TravelState, t_s: np.ndarray, command_ma: np.ndarray, po
     no_movement = bool(np.any((durations >= rules.no_movement_s) & (hi - lo < rules.no_movement_deg)))
     after = TravelState(float(t_start[-1]), float(lo[-1]), float(hi[-1])) if open_run else TravelState()
     return TravelCheck(float(durations.max()), no_movement, after)
+
 
 
 @dataclass(frozen=True, slots=True)

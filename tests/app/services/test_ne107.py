@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from app.services.ne107 import (
-    Observation, StatusRules, TravelCheck, TravelState, check_travel, classify, with_staleness,
+    Observation, StatusRules, TravelCheck, TravelState, check_travel, check_travel_reference, classify,
+    with_staleness,
 )
 from prognostics.valve import setpoint_to_command_ma
 
@@ -171,3 +172,66 @@ def test_travel_runs_match_the_sample_by_sample_definition_across_any_split(seed
         seen["carried"] += state.since_t is not None
         state = got.state
     assert seen["no_movement"] > 0 and seen["carried"] > 0  # both paths exercised
+
+
+def _same_check(a: TravelCheck, b: TravelCheck) -> bool:
+    """Equal, bit for bit (NaN bounds equal to NaN)."""
+    def bits(c):
+        st = c.state
+        return (np.float64(c.deviation_s).tobytes(), c.no_movement, st.since_t is None,
+                np.float64(st.since_t or 0.0).tobytes(), np.float64(st.position_min_deg).tobytes(),
+                np.float64(st.position_max_deg).tobytes())
+    return bits(a) == bits(b)
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_the_compiled_travel_check_equals_the_array_form_bit_for_bit(seed):
+    rng = np.random.default_rng(seed)
+    rules = StatusRules.from_overrides({"travel_deviation_deg": float(rng.choice([0.5, 2.0, 5.0])),
+                                        "no_movement_s": float(rng.choice([0.5, 3.0, 60.0])),
+                                        "no_movement_deg": float(rng.choice([0.2, 1.0, 5.0]))})
+    deadband = float(rng.choice([0.005, 0.02, 0.2]))
+    state = TravelState()
+    t0 = 0.0
+    for _ in range(30):  # batches in a row, the state carried from each to the next
+        n = int(rng.choice([1, 2, 5, 50, 600]))
+        t = t0 + np.cumsum(rng.uniform(0.01, 0.5, n))
+        t0 = float(t[-1])
+        steps = rng.random(n) < 0.05
+        command = np.where(steps, rng.uniform(3.0, 21.0, n), np.nan)
+        command[0] = rng.uniform(4.0, 20.0)
+        command = _hold(command)  # piecewise constant, steps at random samples
+        setpoint = (command - 4.0) / 16.0 * 90.0
+        lag = rng.choice([0.0, 1.0, 10.0, 40.0]) * rng.random(n)
+        position = setpoint - lag * np.sign(rng.standard_normal(n)) + rng.normal(0.0, 0.3, n)
+        if rng.random() < 0.3:  # stuck: the valve does not follow
+            position = np.full(n, rng.uniform(0.0, 90.0)) + rng.normal(0.0, 0.05, n)
+        fast = check_travel(state, t, command, position, deadband, rules)
+        reference = check_travel_reference(state, t, command, position, deadband, rules)
+        assert _same_check(fast, reference), (fast, reference)
+        state = fast.state
+
+
+def _hold(values: np.ndarray) -> np.ndarray:
+    """NaN entries replaced by the last value before them."""
+    idx = np.where(np.isnan(values), 0, np.arange(values.size))
+    return values[np.maximum.accumulate(idx)]
+
+
+def test_the_compiled_travel_check_on_the_edge_cases_of_the_array_form():
+    rules = StatusRules()
+    t = np.array([10.0, 10.1, 10.2])
+    far, near = np.full(3, 4.0), np.full(3, 4.0)
+    carried = TravelState(5.0, 12.0, 13.0)
+    cases = [
+        (TravelState(), t, far, np.full(3, 50.0)),  # deviating throughout, not carried
+        (TravelState(), t, near, np.zeros(3)),  # never deviating
+        (carried, t, near, np.zeros(3)),  # a carried run that ends at the first sample
+        (carried, t, far, np.array([50.0, 0.0, 50.0])),  # carried, ends, a new run opens
+        (carried, t[:1], far, np.array([50.0])),  # one sample
+        (TravelState(), t[:1], far, np.array([50.0])),
+        (carried, t[:0], far[:0], np.zeros(0)),  # no sample: the state passes through
+    ]
+    for state, tt, u, y in cases:
+        assert _same_check(check_travel(state, tt, u, y, 0.02, rules),
+                           check_travel_reference(state, tt, u, y, 0.02, rules)), (state, y)
