@@ -10,7 +10,7 @@ its spread is unknown. The projected end-of-life dates divide the RUL's p05 by t
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from typing import Any
 
@@ -38,7 +38,9 @@ class UsageRate:
         return cls(**d) if d else None
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        # asdict's generic recursion (a deepcopy per field) costs ~15 us; this runs per batch
+        return {"start_t": self.start_t, "day_start_t": self.day_start_t, "day_start_usage_s": self.day_start_usage_s,
+                "days": self.days, "mean": self.mean, "m2": self.m2}
 
     def advance(self, t: float, usage_s: float) -> "UsageRate":
         """After a batch that ends at ``t`` with the life's usage at ``usage_s``: every day

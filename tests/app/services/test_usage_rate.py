@@ -68,3 +68,11 @@ def test_projection_divides_the_rul_by_the_rate_bounds():
 def test_calendar_date_is_iso_utc_or_none():
     assert calendar_date(0.0) == "1970-01-01T00:00:00Z"
     assert calendar_date(math.inf) is None and calendar_date(1e300) is None and calendar_date(None) is None
+
+
+def test_to_dict_holds_every_field_as_asdict_does():
+    from dataclasses import asdict
+
+    rate = UsageRate.start(100.0, 5.0).advance(100.0 + 3 * 86400.0 + 7.0, 9000.0)
+    assert rate.to_dict() == asdict(rate) and list(rate.to_dict()) == list(asdict(rate))
+    assert UsageRate.from_dict(rate.to_dict()) == rate
