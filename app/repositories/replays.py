@@ -6,9 +6,10 @@ from __future__ import annotations
 from datetime import datetime, timedelta
 from typing import Any
 
-from sqlalchemy import and_, or_, select, update
+from sqlalchemy import and_, bindparam, func, or_, select, update
 from sqlalchemy.orm import Session
 
+from app.db.driver_statement import driver_statement
 from app.models import ValveReplay
 from app.models.replay import ACTIVE_STATES
 from app.models.types import utcnow
@@ -37,6 +38,27 @@ def latest(session: Session, valve_id: str, *, life: int | None = None) -> Valve
     if life is not None:
         stmt = stmt.where(ValveReplay.life == life)
     return session.scalars(stmt.order_by(ValveReplay.id.desc()).limit(1)).one_or_none()
+
+
+# what a replay's status shows (app/services/replay.py ``replay_view``): every column but the
+# state it carries (estimate, usage rate, travel, prognosis) and its worker's claim
+STATUS_COLUMNS = ("id", "valve_id", "life", "status", "model_id", "model_version", "reason", "batches_done",
+                  "batches_total", "samples_done", "attempts", "message", "created_at", "started_at", "finished_at")
+
+
+def latest_status(session: Session, valve_id: str, *, life: int) -> Any | None:
+    """The ``STATUS_COLUMNS`` of the life's latest replay, None if it was never replayed: on the
+    driver's cursor, without the stored state (every GET of a prognosis asks)."""
+
+    def build():
+        r = ValveReplay.__table__.c
+        latest = (select(func.max(r.id)).where(r.valve_id == bindparam("valve_id"), r.life == bindparam("life"))
+                  .scalar_subquery())
+        return select(*(r[c] for c in STATUS_COLUMNS)).where(r.valve_id == bindparam("valve_id"), r.id == latest)
+
+    rows = driver_statement(session, "replays.latest_status", build).fetch_all(
+        session, {"valve_id": valve_id, "life": life})
+    return rows[0] if rows else None
 
 
 def claim_next(session: Session, *, worker_id: str, lease_s: float, valve_id: str | None = None,

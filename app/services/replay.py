@@ -219,7 +219,7 @@ def get_replay(db: Database, *, valve_id: str) -> dict[str, Any]:
 
 def current_status(session: Session, *, valve_id: str, life: int) -> dict[str, Any] | None:
     """The latest replay of the valve's life, for its prognosis (None: never replayed)."""
-    row = replays_repo.latest(session, valve_id, life=life)
+    row = replays_repo.latest_status(session, valve_id, life=life)
     return status_view(row) if row is not None else None
 
 

@@ -287,3 +287,23 @@ def test_the_worker_loop_runs_queued_replays(registered, db, samples):
     assert registered.get(f"{API}/valves/v1/replay").json()["state"] == "done"
     _stream(registered, "fresh", batches)
     _assert_same(db, "v1", "fresh")
+
+
+def test_the_status_a_prognosis_carries_is_that_of_the_lifes_latest_replay(registered, db):
+    from app.repositories import replays as replays_repo
+    from app.services.replay import status_view
+
+    with db.write() as session:
+        for life, status in ((1, "done"), (2, "failed"), (1, "refused"), (2, "queued"), (1, "superseded")):
+            row = replays_repo.add(session, valve_id="v1", model_id="m1", model_version=1, life=life,
+                                   reason="request")
+            row.status, row.batches_total, row.batches_done, row.message = status, 7, 3, f"{status} {life}"
+            row.finished_at = utcnow() if status != "queued" else None
+    with db.read() as session:
+        for life in (1, 2, 3):
+            fast = replays_repo.latest_status(session, "v1", life=life)
+            entity = replays_repo.latest(session, "v1", life=life)
+            assert (fast is None) == (entity is None) == (life == 3)
+            if entity is not None:
+                assert status_view(fast) == status_view(entity)
+                assert status_view(fast)["state"] == ("superseded" if life == 1 else "queued")
