@@ -7,7 +7,7 @@ from datetime import datetime
 from typing import Any
 
 from prognostics.quantile_interpolation import interpolation_weight
-from sqlalchemy import ColumnElement, Row, and_, bindparam, case, func, select, update
+from sqlalchemy import ColumnElement, Integer, Row, and_, bindparam, case, func, select, update
 from sqlalchemy.orm import Session
 
 from app.db.driver_statement import driver_statement
@@ -145,6 +145,9 @@ def list_page(session: Session, *, site: str | None, sort: str, limit: int, offs
     first."""
     columns = (*LISTING_COLUMNS, Valve.__table__.c.prognosis) if with_prognosis else LISTING_COLUMNS
     descending = sort.startswith("-")
+    if sort.lstrip("-") != "ne107" and ne107_ranks is None:  # the time plays no part: compiled once
+        return _plain_page(session, columns, site=site, key=sort.lstrip("-"), descending=descending,
+                           limit=limit, offset=offset)
     now = now or utcnow()
     column = ne107_rank_expression(now, stale_rank) if sort.lstrip("-") == "ne107" else SORT_COLUMNS[sort.lstrip("-")]
     where: list[ColumnElement[bool]] = []
@@ -160,6 +163,31 @@ def list_page(session: Session, *, site: str | None, sort: str, limit: int, offs
     rows = session.execute(select(*columns).where(*where).order_by(*order).limit(limit).offset(offset)).all()
     total = session.scalar(select(func.count()).select_from(Valve).where(*where))
     return list(rows), int(total or 0)
+
+
+def _plain_page(session: Session, columns: tuple, *, site: str | None, key: str, descending: bool,
+                limit: int, offset: int) -> tuple[list[Any], int]:
+    """``list_page`` sorted by a stored column, with no NE 107 filter: the page and the count on
+    the driver's cursor (the fleet page's most frequent form), the same statements as there."""
+
+    def page():
+        column = SORT_COLUMNS[key]
+        order = ((column.desc().nulls_last(), Valve.valve_id.desc()) if descending
+                 else (column.asc().nulls_last(), Valve.valve_id.asc()))
+        where = [Valve.site == bindparam("site")] if site is not None else []
+        return (select(*columns).where(*where).order_by(*order)
+                .limit(bindparam("limit", type_=Integer)).offset(bindparam("offset", type_=Integer)))
+
+    def count():
+        where = [Valve.site == bindparam("site")] if site is not None else []
+        return select(func.count().label("total")).select_from(Valve).where(*where)
+
+    values = {"site": site, "limit": limit, "offset": offset} if site is not None else {"limit": limit, "offset": offset}
+    shape = (key, descending, site is not None, len(columns))
+    rows = driver_statement(session, ("valves.page", *shape), page).fetch_all(session, values)
+    (total,), = driver_statement(session, ("valves.count", site is not None), count).fetch_all(
+        session, {"site": site} if site is not None else {})
+    return rows, int(total or 0)
 
 
 def rul_quantile_expression(quantile: float) -> Any:

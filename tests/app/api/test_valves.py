@@ -156,20 +156,20 @@ def test_fleet_page_comes_off_an_index(db, sort, site):
 
     from app.repositories import valves as valves_repo
 
-    captured = []
+    captured = []  # the statements as SQLite runs them, values in (the page runs on the driver's cursor)
 
-    def capture(conn, cursor, statement, parameters, context, executemany):
-        captured.append((statement, parameters))
+    def trace(dbapi_connection, *_args) -> None:
+        dbapi_connection.set_trace_callback(captured.append)
 
-    event.listen(db.engine, "before_cursor_execute", capture)
+    event.listen(db.engine, "checkout", trace)
     try:
         with db.read() as session:
             valves_repo.list_page(session, site=site, sort=sort, limit=100, offset=0)
     finally:
-        event.remove(db.engine, "before_cursor_execute", capture)
-    statement, parameters = next((s, p) for s, p in captured if "ORDER BY" in s)
+        event.remove(db.engine, "checkout", trace)
+    statement = next(s for s in captured if "ORDER BY" in s)
     with db.engine.connect() as conn:
-        plan = " | ".join(row[-1] for row in conn.exec_driver_sql(f"EXPLAIN QUERY PLAN {statement}", parameters))
+        plan = " | ".join(row[-1] for row in conn.exec_driver_sql(f"EXPLAIN QUERY PLAN {statement}"))
     assert "USING INDEX" in plan and "TEMP B-TREE" not in plan, plan
 
 
