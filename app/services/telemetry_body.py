@@ -4,6 +4,7 @@ slower at 100k samples); every error names the field, the sample index and the p
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from typing import Any
 
@@ -266,12 +267,29 @@ def parse_fleet_batches(body: bytes, limits: TelemetryLimits) -> list[ParsedBatc
 # first problem exactly; tests hold the two paths to the same outcome on every input.
 
 
+# A parser allocates its buffers on first use, half of a 600-sample body's parse; parsers are not
+# thread-safe, so each thread keeps one for small bodies (it holds the capacity of the largest
+# body it parsed; a large body's parse is not dominated by the allocation). Nothing of a document
+# is used after the call that parsed it (the columns are copies, the strings Python's).
+_REUSED_PARSER_MAX_BYTES = 256 * 1024
+_thread = threading.local()
+
+
+def _parser(body_bytes: int) -> simdjson.Parser:
+    if body_bytes > _REUSED_PARSER_MAX_BYTES:
+        return simdjson.Parser()
+    parser = getattr(_thread, "parser", None)
+    if parser is None:
+        parser = _thread.parser = simdjson.Parser()
+    return parser
+
+
 def _fast_batches(body: bytes, limits: TelemetryLimits, *,
                   valve_id: str | None) -> list[ParsedBatch] | None:
     if body.startswith(b"\xef\xbb\xbf"):  # simdjson skips a byte-order mark; JSON (and orjson) do not
         return None
     try:
-        doc = simdjson.Parser().parse(body)  # a parser per call: parsers are not thread-safe
+        doc = _parser(len(body)).parse(body)
     except (ValueError, RuntimeError, TypeError):
         return None
     if valve_id is None:

@@ -210,3 +210,25 @@ def test_plain_bodies_take_the_fast_path_and_doubtful_ones_do_not():
                  "uint64",
                  "escaped bracket in batch id", "big integer", "null sample", "lone surrogate"):
         assert _fast_batches(RAW[name], LIMITS, valve_id="v1") is None, name
+
+
+def test_a_reused_parser_leaves_the_batches_it_parsed_before_intact():
+    import threading
+
+    def body(k: int) -> bytes:
+        return orjson.dumps({"batch_id": f"b{k}", "t": [k + 0.1 * i for i in range(20)],
+                             "command_ma": [4.0 + k % 16] * 20, "position_deg": [float(k % 90)] * 20})
+
+    def check(first: int, results: list) -> None:
+        batches = [(k, parse_valve_batch(body(k), "v1", LIMITS)) for k in range(first, first + 200)]
+        results.append(all(b.batch_id == f"b{k}" and b.t_s[0] == k and b.command_ma[0] == 4.0 + k % 16
+                           and b.position_deg[-1] == float(k % 90) for k, b in batches))
+
+    results: list = []
+    threads = [threading.Thread(target=check, args=(1000 * i, results)) for i in range(4)]
+    for thread in threads:
+        thread.start()
+    check(10_000, results)
+    for thread in threads:
+        thread.join()
+    assert results == [True] * 5
