@@ -41,17 +41,30 @@ class DriverStatement:
         return [(i, p) for i, (c, desc) in enumerate(zip(self.columns, description))
                 if (p := c.type.dialect_impl(d).result_processor(d, desc[1]))]
 
-    def _params(self, values: dict[str, Any]) -> Any:
+    def _params(self, values: dict[str, Any], done: dict[tuple[str, int], tuple[Any, Any]] | None = None) -> Any:
+        """The driver's parameters of one row. ``done`` remembers, across the rows of one call,
+        each processed value by identity (rows of a request share e.g. its time: the SQLite
+        datetime conversion is ~3 us); processors are pure, and the rows cannot change while
+        they are converted."""
         if self.processors:
             values = dict(values)
             for name, process in self.processors:
-                values[name] = process(values[name])
+                value = values[name]
+                if done is None:
+                    values[name] = process(value)
+                    continue
+                key = (name, id(value))
+                hit = done.get(key)
+                if hit is None or hit[0] is not value:
+                    hit = done[key] = (value, process(value))  # holding value keeps its id unique
+                values[name] = hit[1]
         return [values[n] for n in self.names] if self.positional else values
 
     def execute_many(self, session: Session, rows: Sequence[dict[str, Any]]) -> None:
         cursor = session.connection().connection.cursor()
+        done: dict[tuple[str, int], tuple[Any, Any]] = {}
         try:
-            cursor.executemany(self.sql, [self._params(r) for r in rows])
+            cursor.executemany(self.sql, [self._params(r, done) for r in rows])
         finally:
             cursor.close()
 

@@ -83,3 +83,28 @@ def test_update_on_the_driver_and_rollback(db):
     with db.read() as s:
         got = s.get(Valve, "C1")
         assert got.estimate == {"x": [1.0]} and got.last_t == 2.0
+
+
+def test_rows_sharing_values_are_each_stored_with_their_own(db):
+    """Values converted once per object within a call: shared objects, equal but distinct ones
+    and different ones, interleaved, each row reads back its own."""
+    shared_time = datetime(2026, 5, 6, 7, 8, 9, 10, tzinfo=UTC)
+    shared_doc = {"a": [1.0, 2.0]}
+    rows = []
+    for i in range(6):
+        row = _row(f"D{i}")
+        row["created_at"] = shared_time if i % 2 else datetime(2026, 5, 6, 7, 8, 9, i, tzinfo=UTC)
+        row["updated_at"] = shared_time
+        row["estimate"] = shared_doc if i < 3 else {"a": [float(i)]}
+        row["prognosis"] = None if i == 4 else {"i": i}
+        rows.append(row)
+    columns = tuple(rows[0])
+    with db.write() as s:
+        stmt = driver_statement(s, ("test.insert", columns),
+                                lambda: insert(Valve.__table__).values({c: bindparam(c) for c in columns}))
+        stmt.execute_many(s, rows)
+    with db.read() as s:
+        stored = {v.valve_id: v for v in s.scalars(select(Valve).where(Valve.valve_id.like("D%")))}
+        for row in rows:
+            got = stored[row["valve_id"]]
+            assert [getattr(got, c) for c in columns] == [row[c] for c in columns], row["valve_id"]
