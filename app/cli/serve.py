@@ -64,6 +64,10 @@ def _served_app(settings, *, start_worker: bool):
     # every few large requests (tens of ms each).
     gc.collect()
     gc.freeze()
+    # A fleet request allocates ~15,000 containers that reference counting frees; at the default
+    # threshold (700) each paid ~20 young-generation passes (~2.5 ms, 2% of its time). Cycles
+    # are still collected, after 20,000 allocations instead of 700.
+    gc.set_threshold(20_000, 20, 50)
     return app
 
 
