@@ -7,7 +7,7 @@ from datetime import datetime
 from typing import Any
 
 from prognostics.quantile_interpolation import interpolation_weight
-from sqlalchemy import ColumnElement, Integer, Row, and_, bindparam, case, func, select, update
+from sqlalchemy import ColumnElement, Row, and_, bindparam, case, func, select, update
 from sqlalchemy.orm import Session
 
 from app.db.driver_statement import driver_statement
@@ -176,7 +176,7 @@ def _plain_page(session: Session, columns: tuple, *, site: str | None, key: str,
                  else (column.asc().nulls_last(), Valve.valve_id.asc()))
         where = [Valve.site == bindparam("site")] if site is not None else []
         return (select(*columns).where(*where).order_by(*order)
-                .limit(bindparam("limit", type_=Integer)).offset(bindparam("offset", type_=Integer)))
+                .limit(bindparam("limit")).offset(bindparam("offset")))  # untyped: no int4 cast on PostgreSQL
 
     def count():
         where = [Valve.site == bindparam("site")] if site is not None else []
