@@ -50,7 +50,7 @@ N_DRAWS = 1000
 DRAW_SEED = 20150101
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(12)
 _SUMMARY_LEVELS = np.array([0.05, 0.10, 0.50, 0.95])
-_FLAT_PROFILE = np.zeros((2, 2))
+_FLAT_PROFILE = np.ones((2, 2))  # the inverse ratio of a constant rate
 
 
 @lru_cache(maxsize=4)
@@ -126,28 +126,29 @@ def _profile_table(q, start, span, offset, out):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _profile_life(b, w, span, log_ratio, k, r, vu, b_eol, nodes, weights):
-    """RUL_100% when the wear rate from ``b`` on is w times exp(log_ratio) at ln(b' / b)
-    (log_ratio (m,) tabulated from 0 to span, held beyond): Gauss-Legendre on [b, b_eol]."""
+def _profile_life(b, w, span, inverse_ratio, row, k, r, vu, b_eol, nodes, weights):
+    """RUL_100% when the wear rate from ``b`` on is w / inverse_ratio[row] at ln(b' / b)
+    (inverse_ratio (2, m) tabulated from 0 to span, held beyond): Gauss-Legendre on [b, b_eol].
+    The inverse is interpolated, not the log: the integrand takes it as it is (no exp per node)."""
     if w <= 0.0:
         return math.inf
     lo = min(b, b_eol)
     half = 0.5 * (b_eol - lo)
     k2 = k * k
-    m = log_ratio.shape[0]
-    step = span / (m - 1)
+    m = inverse_ratio.shape[1]
+    per_step = (m - 1) / span
     acc = 0.0
     for i in range(nodes.shape[0]):
         x = lo + half * (1.0 + nodes[i])
-        pos = math.log(x / lo) / step
+        pos = math.log(x / lo) * per_step
         if pos >= m - 1:
-            lr = log_ratio[m - 1]
+            inv = inverse_ratio[row, m - 1]
         else:
             j = int(pos)
-            lr = log_ratio[j] + (pos - j) * (log_ratio[j + 1] - log_ratio[j])
+            inv = inverse_ratio[row, j] + (pos - j) * (inverse_ratio[row, j + 1] - inverse_ratio[row, j])
         c = k2 + x * r
-        acc += weights[i] * c * c / (w * math.exp(lr) * x)
-    return half * acc / (vu * vu * k2)
+        acc += weights[i] * c * c * inv / x
+    return half * acc / (w * vu * vu * k2)
 
 
 @njit(cache=True)
@@ -192,8 +193,8 @@ def profile_life_integral(params: ValveParams, b: np.ndarray, w: np.ndarray, log
     (log_ratio tabulated on a uniform grid from 0 to ``span``, held beyond), shape (m,)."""
     b = np.ascontiguousarray(np.atleast_1d(b), dtype=np.float64)
     w = np.ascontiguousarray(np.broadcast_to(w, b.shape), dtype=np.float64)
-    table = np.ascontiguousarray(log_ratio, dtype=np.float64)
-    return np.array([_profile_life(b[i], w[i], float(span), table, params.motor_constant, params.resistance,
+    table = np.exp(-np.atleast_2d(np.asarray(log_ratio, dtype=np.float64)))
+    return np.array([_profile_life(b[i], w[i], float(span), table, 0, params.motor_constant, params.resistance,
                                    params.supply_voltage, params.eol_friction, _GL_NODES, _GL_WEIGHTS)
                      for i in range(b.size)])
 
@@ -204,7 +205,7 @@ def wear_rate_for_life(params: ValveParams, life_motion_s: float) -> float:
     return float(quasi_steady_life_integral(params, np.array([params.friction]))[0] / life_motion_s)
 
 
-PROFILE_POINTS = 33  # grid of the rate's profile ahead (linear in its log: under 1e-5 off)
+PROFILE_POINTS = 33  # grid of the rate's profile ahead (its inverse linear between points: lives within 2e-5)
 
 
 def friction_wear_shares(rate: float, slope: float) -> tuple[float, float]:
@@ -391,7 +392,7 @@ def _summary(x, levels, out):
 
 @njit(cache=True, nogil=True, fastmath=FASTMATH)
 def _rul_draws(mean_b, mean_log_w, chol, z, u, f_p, f_q, coef, domain, use_surrogate, model, omega_min,
-               b_eol, slope, use_profile, span, log_ratio, cap, nodes, weights, levels, stats):
+               b_eol, slope, use_profile, span, inverse_ratio, cap, nodes, weights, levels, stats):
     """The draw loop of ``rul_distribution``; fills stats (2, 1 + len(levels)) for RUL_100% and
     RUL, returns (in-domain count, unbounded count, speed mean, speed std)."""
     k = model[M_MOTOR_CONSTANT]
@@ -421,7 +422,7 @@ def _rul_draws(mean_b, mean_log_w, chol, z, u, f_p, f_q, coef, domain, use_surro
                 if not constant > 0.0:
                     ratio = math.inf
                 elif use_profile:  # the two wear-mode splits on alternate draws
-                    ratio = _profile_life(b, w, span, log_ratio[i % 2], k, r, vu, b_eol, nodes, weights) / constant
+                    ratio = _profile_life(b, w, span, inverse_ratio, i % 2, k, r, vu, b_eol, nodes, weights) / constant
                 else:
                     ratio = _trend_life(b, w, slope, k, r, vu, b_eol, nodes, weights) / constant
                 x = x * ratio if math.isfinite(ratio) else cap
@@ -477,7 +478,7 @@ def rul_distribution(params: ValveParams, surrogate: SurrogateFit | None, mean_b
     inside, unbounded, speed_mean, speed_std = _rul_draws(
         float(mean_bw[0]), float(mean_bw[1]), np.ascontiguousarray(chol), z, u, f_p, f_q, coef, domain, use,
         params.model_vector(), params.min_steady_speed, params.eol_friction, float(trend_slope), profile is not None,
-        profile.span if profile is not None else 1.0, profile.log_ratio if profile is not None else _FLAT_PROFILE,
+        profile.span if profile is not None else 1.0, np.exp(-profile.log_ratio) if profile is not None else _FLAT_PROFILE,
         float(rul_cap_s), _GL_NODES, _GL_WEIGHTS, _SUMMARY_LEVELS, stats)
     full, corrected = (Summary(*map(float, row)) for row in stats)
     m = z.shape[0]

@@ -166,8 +166,8 @@ def test_trend_recovers_the_path_both_wear_modes_give_from_noise_free_history(q0
 
 
 def test_the_profile_table_integrates_like_the_path_itself():
-    """The tabulated profile (33 points, linear in its log) against the rate computed at every
-    node: the lives agree to 1e-5."""
+    """The tabulated profile (33 points, its inverse linear between them) against the rate
+    computed along the way: the lives agree to 2e-5."""
     from prognostics.rul import PROFILE_POINTS, _profile_table, _resistance_part
 
     q, span = 0.7, 0.9
@@ -175,14 +175,12 @@ def test_the_profile_table_integrates_like_the_path_itself():
     _profile_table(q, 0.0, span, 0.0, table)
     params = ValveParams(min_steady_speed=float(P.steady_speed(P.friction * np.exp(span))))
     xs = np.linspace(0.0, span, 200_001)
-    rate = np.array([q + _resistance_part(q, d) for d in xs[::1000]])
-    rate = np.interp(xs, xs[::1000], rate)
     exact = np.array([q + _resistance_part(q, d) for d in xs[::50]])
     direct = np.trapezoid(1.0 / (np.interp(xs, xs[::50], exact) * params.steady_speed(P.friction * np.exp(xs)) ** 2),
                           xs)
     from prognostics.rul import profile_life_integral
     life = profile_life_integral(params, np.array([P.friction]), np.array([1.0]), table, span)[0]
-    assert life == pytest.approx(direct, rel=1e-5)
+    assert life == pytest.approx(direct, rel=2e-5)
 
 
 def test_slope_variance_is_the_least_squares_one():
