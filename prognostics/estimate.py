@@ -401,7 +401,7 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
         share_measured = g.growth > 0.0 and g.exposure > 0.0
         now = (current_share(g, tuning.trend_min_span * math.log(params.eol_friction / params.friction),
                              wear_memory_s(fs, tuning))
-               if g.blocks >= SHARE_MIN_BLOCKS and g.growth > 0.0 and g.exposure > 0.0 else None)
+               if g.blocks >= SHARE_MIN_BLOCKS and share_measured else None)
         if now is not None:
             # the share rises as a valve slows and the recency-weighted one lags it: the median
             # leans to the share where the valve is now as far as that one is sure, and how far

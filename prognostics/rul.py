@@ -9,12 +9,15 @@ rate that grows with damage. With both wear modes acting, the lumped friction
 b_l = b R / R0 grows as b_l' = [w_b + w_R b^2 / K^2] b_l omega^2 (differentiate b R / R0 and use
 the quasi-steady speed of eq. 18): the resistance term enters scaled by the true friction
 squared, so the lumped rate w rises as the valve wears and a constant-rate prediction is
-optimistic early in life. Along the way dw / d ln b_l = 2 w_b (1 - w_b / w): nearly constant
-in ln b_l (it is zero for one wear mode alone and at most w / 2), while dw / db_l falls as the
-friction grows, so a line in b overstates how fast the rate keeps rising. The trend is a
-straight line of the estimated w_b against the log of the estimated b; the predictor
-integrates db/dt = (w + slope ln(b' / b)) b' omega_ss(b')^2 to EOL, which reduces exactly to
-eq. 26 when the slope is zero.
+optimistic early in life. Along the way dw / d ln b_l = 2 w_b (1 - w_b / w): the resistance
+part v = w - w_b grows as dv / d ln b_l = 2 w_b v / w (zero for one wear mode alone), a path in
+closed form once the share of friction wear q = w_b / w is known at one friction. The trend is
+the least-squares line of the estimated w_b against the log of the estimated b; its mean and
+slope fix q at the history's centroid up to its mirror 1 - q (``friction_wear_shares``), and the
+rate ahead follows each of the two paths (``RateProfile``), alternate draws taking either. The
+predictor integrates db/dt = w(b') b' omega_ss(b')^2 to EOL along them, which reduces exactly to
+eq. 26 when the slope is zero; a negative slope, which neither mode gives, is extrapolated as
+the line w + slope ln(b' / b).
 
 Decisions: w_b is drawn through its logarithm, so every draw wears; draws whose trend stops wear
 before EOL never reach it and get RUL = rul_cap_s, counted in ``unbounded_fraction``; draws already past the threshold get

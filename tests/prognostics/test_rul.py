@@ -221,3 +221,25 @@ def test_trend_integral_against_direct_integration_of_the_log_friction_law():
 def test_a_trend_stored_against_friction_itself_starts_again():
     old = {"n": 40, "sum_b": 48.0, "sum_w": 0.04, "sum_bb": 57.7, "sum_bw": 0.048, "sum_ww": 4e-5, "pending_s": 3.0}
     assert WearTrend.from_dict(old) == WearTrend()
+
+
+def test_alternate_draws_follow_the_two_wear_mode_paths():
+    """A certain friction and rate with two paths ahead: half the draws reach EOL along each, so
+    the RUL's p05 and p95 are the two paths' own lives (direct simulation scaled by the profile's
+    life over the constant-rate one) and the mean lies halfway."""
+    from prognostics.rul import RateProfile, profile_life_integral
+
+    b0, w0 = 1.2, 1e-3
+    x = np.linspace(0.0, 0.6, 33)
+    rows = np.vstack([np.log(1.0 + 0.8 * x), np.log(1.0 + 0.2 * x)])
+    profile = RateProfile(span=0.6, log_ratio=rows)
+    d = rul_distribution(P, FIT, np.array([b0, np.log(w0)]), np.diag([1e-14, 1e-14]), CERTAIN_FULL, 0.0,
+                         trend_slope=1e-4, profile=profile)
+    direct = simulate_to_eol(b0, w0, P.model_vector(), P.min_steady_speed, 1e12)
+    constant = quasi_steady_life_integral(P, np.array([b0]))[0] / w0
+    lives = [direct * profile_life_integral(P, np.array([b0]), np.array([w0]), row, 0.6)[0] / constant
+             for row in rows]
+    assert lives[0] < lives[1] < direct
+    assert d.rul_full_motion_s.p05 == pytest.approx(lives[0], rel=2e-3)
+    assert d.rul_full_motion_s.p95 == pytest.approx(lives[1], rel=2e-3)
+    assert d.rul_full_motion_s.mean == pytest.approx(0.5 * (lives[0] + lives[1]), rel=2e-3)
