@@ -12,7 +12,7 @@ from fastapi_offline import FastAPIOffline
 from app import log_redaction
 from app.api import errors, openapi
 from app.api.auth import FailedKeyLimiter
-from app.api.blocking import IngestAdmission, make_executor, make_prognostics_executor
+from app.api.blocking import IngestAdmission, make_executor, make_prognostics_executor, make_read_executor
 from app.api.request_guard import RequestGuard
 from app.api.routes import alarms, dashboard_data, health, maintenance, metrics, models, scorecard, telemetry, valves, ws
 from app.api.routes import webhooks as webhook_routes
@@ -53,6 +53,7 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
         app.state.db = db
         app.state.ingest_executor = make_executor(settings.ingest_threads)
         app.state.prognostics_executor = make_prognostics_executor()
+        app.state.read_executor = make_read_executor()
         app.state.events = EventHub(db)  # live prognoses for the WebSocket, from any process
         await app.state.events.start()
         worker = None
@@ -69,6 +70,7 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
             await app.state.events.stop()
             app.state.ingest_executor.shutdown(wait=True)
             app.state.prognostics_executor.shutdown(wait=True)
+            app.state.read_executor.shutdown(wait=True)
             if checkpointer is not None:
                 checkpointer.stop()
             db.dispose()

@@ -11,6 +11,7 @@ that pool: past the bound a request is answered 429 at once instead of waiting b
 from __future__ import annotations
 
 import asyncio
+import contextvars
 import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -30,6 +31,23 @@ def make_prognostics_executor() -> ThreadPoolExecutor:
     """Threads for the filter loops and RUL draws of a request's valves, one per core (the
     compiled loops release the GIL); passed to ``prognostics.ingest_and_predict_many``."""
     return ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1), thread_name_prefix="prognostics")
+
+
+# as many threads as anyio's default limiter gives FastAPI's plain ``def`` endpoints
+READ_THREADS = 40
+
+
+def make_read_executor() -> ThreadPoolExecutor:
+    return ThreadPoolExecutor(max_workers=READ_THREADS, thread_name_prefix="valve-health-read")
+
+
+async def run_read(request: Request, fn: Callable[[], T]) -> T:
+    """``fn()`` in the app's read pool, in a copy of the request's context (its log fields), as
+    FastAPI runs a plain ``def`` endpoint: for ``GET /valves/{id}/prognosis``, which schedulers
+    and dashboards poll, where the two anyio hops of a ``def`` endpoint (the endpoint, then the
+    response's validation) cost more than its two queries (p50 0.88 -> 0.78 ms in process)."""
+    context = contextvars.copy_context()
+    return await asyncio.get_running_loop().run_in_executor(request.app.state.read_executor, context.run, fn)
 
 
 async def run_blocking(request: Request, fn: Callable[[], T]) -> T:

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Path, Query, Response, status
+from fastapi import APIRouter, Path, Query, Request, Response, status
 
+from app.api.blocking import run_read
 from app.api.deps import AdminAccess, DbDep, ReadAccess
 from app.api.openapi import error_responses
 from app.api.strict_json_route import StrictJSONRoute
@@ -68,8 +69,8 @@ def reset_valve(valve_id: ValveId, _: AdminAccess, db: DbDep) -> dict:
 
 @router.get("/{valve_id}/prognosis", response_model=LatestPrognosis,
             responses=error_responses(404, what={404: "the valve is not registered, or has no prognosis yet"}))
-def get_prognosis(valve_id: ValveId, _: ReadAccess, db: DbDep) -> dict:
-    return service.get_prognosis(db, valve_id=valve_id)
+async def get_prognosis(valve_id: ValveId, _: ReadAccess, db: DbDep, request: Request) -> dict:
+    return await run_read(request, lambda: service.get_prognosis(db, valve_id=valve_id))
 
 
 @router.get("/{valve_id}/history", response_model=History, responses=NOT_REGISTERED)

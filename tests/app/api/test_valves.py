@@ -220,3 +220,25 @@ def test_due_by_calendar_days(registered, samples):
     assert both.json()["items"] == []  # both horizons must hold
     missing = registered.get(f"{API}/maintenance/due")
     assert missing.status_code == 422 and missing.json()["errors"][0]["loc"] == ["query", "horizon_s"]
+
+
+def test_the_prognosis_is_read_in_the_read_pool_with_the_requests_log_fields(registered, samples, monkeypatch):
+    import threading
+
+    from app.observability.requests import request_id_var, valve_id_var
+    from app.services import valves as service
+
+    assert registered.post(f"{API}/valves/v1/telemetry", json=samples.slice(0, 300).body()).status_code == 200
+    seen = {}
+    read = service.get_prognosis
+
+    def spy(db, *, valve_id):
+        seen.update(thread=threading.current_thread().name, request_id=request_id_var.get(), valve=valve_id_var.get())
+        return read(db, valve_id=valve_id)
+
+    monkeypatch.setattr(service, "get_prognosis", spy)
+    response = registered.get(f"{API}/valves/v1/prognosis", headers={"X-Request-ID": "poll-42"})
+    assert response.status_code == 200 and response.json()["valve_id"] == "v1"
+    assert seen == {"thread": seen["thread"], "request_id": "poll-42", "valve": "v1"}
+    assert seen["thread"].startswith("valve-health-read")
+    assert registered.get(f"{API}/valves/ghost/prognosis").status_code == 404
