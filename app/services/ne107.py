@@ -194,8 +194,8 @@ def _travel_runs(t, u, y, limit_deg, carried, since_t, carried_min, carried_max,
     return deviated, longest, no_movement, in_run, start, lo, hi
 
 
-def check_travel_reference(state: TravelState, t_s: np.ndarray, command_ma: np.ndarray, position_deg: np.ndarray,
-                 deadband_rad: float, rules: StatusRules) -> TravelCheck:
+def check_travel_reference(state: TravelState, t_s: np.ndarray, command_ma: np.ndarray,
+                           position_deg: np.ndarray, deadband_rad: float, rules: StatusRules) -> TravelCheck:
     """Deviation runs of one batch (arrays of shape (n,), t increasing, loop-fault samples
     already removed): a sample deviates when the position is more than
     ``max(travel_deviation_deg, deadband)`` from the commanded set-point (eq. 12). A run lasts
