@@ -15,7 +15,7 @@ from typing import Any, Literal
 import numpy as np
 from prognostics.quantile_interpolation import interpolation_weight
 from numba import njit
-from prognostics.valve import COMMAND_MIN_MA, COMMAND_SPAN_MA, FULL_STROKE_RAD, command_to_setpoint_rad
+from prognostics.valve import COMMAND_MIN_MA, COMMAND_SPAN_MA, FULL_STROKE_RAD
 
 Category = Literal["failure", "check_function", "out_of_specification", "maintenance_required", "good"]
 # most severe first (NE 107's order of priority); the index is the category's rank
@@ -133,7 +133,7 @@ def check_travel(state: TravelState, t_s: np.ndarray, command_ma: np.ndarray, po
     from its first deviating sample to the first sample back within the limit (or the batch's
     last sample); a run that moved less than ``no_movement_deg`` for ``no_movement_s`` is no
     movement when commanded. One compiled pass over the samples (this runs for every batch);
-    ``check_travel_reference`` is the same check in array operations."""
+    the tests hold the same check in array operations as its oracle."""
     carried = state.since_t is not None
     if t_s.size == 0:
         return TravelCheck(0.0, False, state)
@@ -163,7 +163,7 @@ def _travel_runs(t, u, y, limit_deg, carried, since_t, carried_min, carried_max,
     """The deviation runs of ``check_travel`` in one pass over t, u, y (shape (n,), n >= 1) ->
     (any sample deviated, longest run s, no movement, last run open, its start t, its position
     min and max). Each operation as the array form does it (eq. 12, then degrees), so every
-    result is bit-for-bit that of ``check_travel_reference``."""
+    result is bit-for-bit that of the tests' array oracle."""
     u_min, u_span, full, deg = _SETPOINT_DEG_PER_MA
     in_run = carried
     start, lo, hi = since_t, carried_min, carried_max
@@ -192,44 +192,6 @@ def _travel_runs(t, u, y, limit_deg, carried, since_t, carried_min, carried_max,
         longest = max(longest, duration)
         no_movement = no_movement or (duration >= no_movement_s and hi - lo < no_movement_deg)
     return deviated, longest, no_movement, in_run, start, lo, hi
-
-
-def check_travel_reference(state: TravelState, t_s: np.ndarray, command_ma: np.ndarray,
-                           position_deg: np.ndarray, deadband_rad: float, rules: StatusRules) -> TravelCheck:
-    """Deviation runs of one batch (arrays of shape (n,), t increasing, loop-fault samples
-    already removed): a sample deviates when the position is more than
-    ``max(travel_deviation_deg, deadband)`` from the commanded set-point (eq. 12). A run lasts
-    from its first deviating sample to the first sample back within the limit (or the batch's
-    last sample); a run that moved less than ``no_movement_deg`` for ``no_movement_s`` is no
-    movement when commanded. Vectorized over the runs: the oracle of ``check_travel``'s
-    compiled pass (tests)."""
-    carried = state.since_t is not None
-    if t_s.size == 0:
-        return TravelCheck(0.0, False, state)
-    limit_deg = max(rules.travel_deviation_deg, math.degrees(deadband_rad))
-    deviates = np.abs(np.degrees(command_to_setpoint_rad(command_ma)) - position_deg) > limit_deg
-    if not carried and not deviates.any():
-        return TravelCheck(0.0, False, TravelState())
-    edges = np.diff(deviates.astype(np.int8), prepend=np.int8(1 if carried else 0))
-    starts = np.flatnonzero(edges == 1)
-    if carried:  # the run under way continues from sample 0 (empty if sample 0 is back in limits)
-        starts = np.concatenate(([0], starts))
-    ends = np.flatnonzero(edges == -1)  # per run but the last open one: its first sample back in limits
-    open_run = bool(deviates[-1])
-    t_end = np.concatenate((t_s[ends], [t_s[-1]])) if open_run else t_s[ends]
-    t_start = t_s[starts]
-    if carried:
-        t_start[0] = state.since_t
-    durations = t_end - t_start
-    # each run's position range: the deviating samples from its start to the next run's start
-    masked = np.where(deviates, position_deg, np.nan)
-    lo, hi = np.fmin.reduceat(masked, starts), np.fmax.reduceat(masked, starts)
-    if carried:
-        lo[0], hi[0] = np.fmin(lo[0], state.position_min_deg), np.fmax(hi[0], state.position_max_deg)
-    no_movement = bool(np.any((durations >= rules.no_movement_s) & (hi - lo < rules.no_movement_deg)))
-    after = TravelState(float(t_start[-1]), float(lo[-1]), float(hi[-1])) if open_run else TravelState()
-    return TravelCheck(float(durations.max()), no_movement, after)
-
 
 
 @dataclass(frozen=True, slots=True)

@@ -34,13 +34,19 @@ def _row(valve_id: str) -> dict:
             "updated_at": datetime(2026, 12, 13, 5, 0, 0, 999999, tzinfo=UTC)}
 
 
-def test_insert_on_the_driver_reads_back_through_sqlalchemy(db):
-    rows = [_row("A1"), _row("A2")]
+def _insert_on_the_driver(db, rows: list[dict]) -> tuple[str, ...]:
+    """Insert ``rows`` into valves with one driver statement; returns the columns."""
     columns = tuple(rows[0])
     with db.write() as s:
         stmt = driver_statement(s, ("test.insert", columns),
                                 lambda: insert(Valve.__table__).values({c: bindparam(c) for c in columns}))
         stmt.execute_many(s, rows)
+    return columns
+
+
+def test_insert_on_the_driver_reads_back_through_sqlalchemy(db):
+    rows = [_row("A1"), _row("A2")]
+    columns = _insert_on_the_driver(db, rows)
     with db.read() as s:
         stored = {v.valve_id: v for v in s.scalars(select(Valve).where(Valve.valve_id.in_(["A1", "A2"])))}
         for row in rows:
@@ -98,11 +104,7 @@ def test_rows_sharing_values_are_each_stored_with_their_own(db):
         row["estimate"] = shared_doc if i < 3 else {"a": [float(i)]}
         row["prognosis"] = None if i == 4 else {"i": i}
         rows.append(row)
-    columns = tuple(rows[0])
-    with db.write() as s:
-        stmt = driver_statement(s, ("test.insert", columns),
-                                lambda: insert(Valve.__table__).values({c: bindparam(c) for c in columns}))
-        stmt.execute_many(s, rows)
+    columns = _insert_on_the_driver(db, rows)
     with db.read() as s:
         stored = {v.valve_id: v for v in s.scalars(select(Valve).where(Valve.valve_id.like("D%")))}
         for row in rows:

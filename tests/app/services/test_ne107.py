@@ -3,18 +3,55 @@ travel deviation tracked across batches."""
 
 from __future__ import annotations
 
+import math
 from datetime import UTC, datetime, timedelta
 
 import numpy as np
 import pytest
 
 from app.services.ne107 import (
-    Observation, StatusRules, TravelCheck, TravelState, check_travel, check_travel_reference, classify,
-    with_staleness,
+    Observation, StatusRules, TravelCheck, TravelState, check_travel, classify, with_staleness,
 )
-from prognostics.valve import setpoint_to_command_ma
+from prognostics.valve import command_to_setpoint_rad, setpoint_to_command_ma
 
 RULES = StatusRules()
+
+
+def check_travel_reference(state: TravelState, t_s: np.ndarray, command_ma: np.ndarray,
+                           position_deg: np.ndarray, deadband_rad: float, rules: StatusRules) -> TravelCheck:
+    """Deviation runs of one batch (arrays of shape (n,), t increasing, loop-fault samples
+    already removed): a sample deviates when the position is more than
+    ``max(travel_deviation_deg, deadband)`` from the commanded set-point (eq. 12). A run lasts
+    from its first deviating sample to the first sample back within the limit (or the batch's
+    last sample); a run that moved less than ``no_movement_deg`` for ``no_movement_s`` is no
+    movement when commanded. Vectorized over the runs: the oracle of ``check_travel``'s
+    compiled pass."""
+    carried = state.since_t is not None
+    if t_s.size == 0:
+        return TravelCheck(0.0, False, state)
+    limit_deg = max(rules.travel_deviation_deg, math.degrees(deadband_rad))
+    deviates = np.abs(np.degrees(command_to_setpoint_rad(command_ma)) - position_deg) > limit_deg
+    if not carried and not deviates.any():
+        return TravelCheck(0.0, False, TravelState())
+    edges = np.diff(deviates.astype(np.int8), prepend=np.int8(1 if carried else 0))
+    starts = np.flatnonzero(edges == 1)
+    if carried:  # the run under way continues from sample 0 (empty if sample 0 is back in limits)
+        starts = np.concatenate(([0], starts))
+    ends = np.flatnonzero(edges == -1)  # per run but the last open one: its first sample back in limits
+    open_run = bool(deviates[-1])
+    t_end = np.concatenate((t_s[ends], [t_s[-1]])) if open_run else t_s[ends]
+    t_start = t_s[starts]
+    if carried:
+        t_start[0] = state.since_t
+    durations = t_end - t_start
+    # each run's position range: the deviating samples from its start to the next run's start
+    masked = np.where(deviates, position_deg, np.nan)
+    lo, hi = np.fmin.reduceat(masked, starts), np.fmax.reduceat(masked, starts)
+    if carried:
+        lo[0], hi[0] = np.fmin(lo[0], state.position_min_deg), np.fmax(hi[0], state.position_max_deg)
+    no_movement = bool(np.any((durations >= rules.no_movement_s) & (hi - lo < rules.no_movement_deg)))
+    after = TravelState(float(t_start[-1]), float(lo[-1]), float(hi[-1])) if open_run else TravelState()
+    return TravelCheck(float(durations.max()), no_movement, after)
 
 
 def doc(status="tracking", stroke=4.0, limit=8.0, p10=1e7, p05=5e6, p50=2e7, p95=4e7):
