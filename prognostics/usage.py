@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy import special
 
 from prognostics.quantile_interpolation import Z05, Z95
@@ -178,10 +179,44 @@ class GrowthState:
         return cls(**{k: (int(v) if k in ("blocks", "fit_n") else float(v)) for k, v in d.items()})
 
 
-def _sum_of_products(a: np.ndarray, b: np.ndarray) -> float:
-    """sum(a * b), not ``a @ b``: BLAS splits a dot of more than 10,000 samples over threads
-    that then spin for a while, a second core taken from the other requests."""
-    return float(np.sum(a * b))
+@njit(cache=True)
+def _growth_pass(dt, g, e, usage0, used, total_e0, total_g0, power, out):
+    """One pass over a batch for ``update_growth``: returns the running sums of dt, g and e
+    (shape (n,) each, from 0) and fills out (13,) with the recency-weighted growth and exposure,
+    the sums of g and e, and the curve's point count and sums (x, x^2, x^3, x^4, y, xy, x^2 y,
+    y^2) over the usage samples. Samples before the first usage second (usage0 = 0 and no
+    usage yet) add nothing."""
+    n = dt.shape[0]
+    run_u, run_g, run_e = np.empty(n), np.empty(n), np.empty(n)
+    cu = cg = ce = 0.0
+    for k in range(13):
+        out[k] = 0.0
+    for i in range(n):
+        cu += dt[i]
+        gi, ei = g[i], e[i]
+        if usage0 <= 0.0 and cu <= 0.0:
+            gi = ei = 0.0
+        cg += gi
+        ce += ei
+        run_u[i], run_g[i], run_e[i] = cu, cg, ce
+        weight = ((usage0 + cu) / used) ** power
+        out[0] += gi * weight
+        out[1] += ei * weight
+        if dt[i] > 0.0:  # the curve's points: one per usage sample (gaps add none)
+            x = total_e0 + ce
+            y = total_g0 + cg
+            xx = x * x
+            out[4] += 1.0
+            out[5] += x
+            out[6] += xx
+            out[7] += xx * x
+            out[8] += xx * xx
+            out[9] += y
+            out[10] += x * y
+            out[11] += xx * y
+            out[12] += y * y
+    out[2], out[3] = cg, ce
+    return run_u, run_g, run_e
 
 
 def update_growth(state: GrowthState, dt_usage_s: np.ndarray, growth: np.ndarray,
@@ -194,39 +229,28 @@ def update_growth(state: GrowthState, dt_usage_s: np.ndarray, growth: np.ndarray
     used = state.usage_s + float(dt.sum())
     if not dt.size or used <= 0.0:  # no samples, or no usage time yet: nothing to add
         return state
-    run_u = np.cumsum(dt)
-    if state.usage_s <= 0.0:
-        # samples before the first usage second add nothing, however the batches were cut
-        # (a batch of them alone returns the state unchanged above)
-        before = run_u <= 0.0
-        g, e = np.where(before, 0.0, g), np.where(before, 0.0, e)
-    run_g, run_e = np.cumsum(g), np.cumsum(e)
+    # the share drifts as the valve wears (strokes slow down): a sample recorded at usage u
+    # weighs (u / U)^RECENCY_POWER at usage U, so old growth fades on a memory that is a fixed
+    # share of the record (scale-free), and any split into batches gives the same sums
+    sums = np.empty(13)
+    run_u, run_g, run_e = _growth_pass(np.ascontiguousarray(dt), np.ascontiguousarray(g), np.ascontiguousarray(e),
+                                       state.usage_s, used, state.total_exposure, state.total_growth,
+                                       RECENCY_POWER, sums)
     cum_u = state.block_usage_s + run_u
     cum_g = state.block_growth + run_g
     cum_e = state.block_exposure + run_e
     blocks, mean, m2, su, sg, se = _close_blocks(cum_u, cum_g, cum_e, GROWTH_BLOCK_S, state.blocks,
                                                  state.block_mean, state.block_m2)
-    # the share drifts as the valve wears (strokes slow down): a sample recorded at usage u
-    # weighs (u / U)^RECENCY_POWER at usage U, so old growth fades on a memory that is a fixed
-    # share of the record (scale-free), and any split into batches gives the same sums
-    u = state.usage_s + run_u
-    weight = (u / used) ** RECENCY_POWER
     keep = (state.usage_s / used) ** RECENCY_POWER
-    # the curve's points: one per usage sample (gaps add none)
-    used_k = dt > 0.0
-    x = (state.total_exposure + run_e)[used_k]
-    y = (state.total_growth + run_g)[used_k]
-    xx = x * x
-    return GrowthState(growth=state.growth * keep + _sum_of_products(g, weight),
-                       exposure=state.exposure * keep + _sum_of_products(e, weight),
-                       usage_s=used, total_exposure=state.total_exposure + float(e.sum()), block_usage_s=float(cum_u[-1] - su),
-                       block_growth=float(cum_g[-1] - sg), block_exposure=float(cum_e[-1] - se),
-                       blocks=blocks, block_mean=float(mean), block_m2=float(m2),
-                       total_growth=state.total_growth + float(g.sum()), fit_n=state.fit_n + int(x.size),
-                       fit_x=state.fit_x + float(x.sum()), fit_xx=state.fit_xx + float(xx.sum()),
-                       fit_x3=state.fit_x3 + _sum_of_products(xx, x), fit_x4=state.fit_x4 + _sum_of_products(xx, xx),
-                       fit_y=state.fit_y + float(y.sum()), fit_xy=state.fit_xy + _sum_of_products(x, y),
-                       fit_xxy=state.fit_xxy + _sum_of_products(xx, y), fit_yy=state.fit_yy + _sum_of_products(y, y))
+    wg, we, sum_g, sum_e, n, sx, sxx, sx3, sx4, sy, sxy, sxxy, syy = (float(v) for v in sums)
+    return GrowthState(growth=state.growth * keep + wg, exposure=state.exposure * keep + we,
+                       usage_s=used, total_exposure=state.total_exposure + sum_e,
+                       block_usage_s=float(cum_u[-1] - su), block_growth=float(cum_g[-1] - sg),
+                       block_exposure=float(cum_e[-1] - se), blocks=blocks, block_mean=float(mean),
+                       block_m2=float(m2), total_growth=state.total_growth + sum_g, fit_n=state.fit_n + int(n),
+                       fit_x=state.fit_x + sx, fit_xx=state.fit_xx + sxx, fit_x3=state.fit_x3 + sx3,
+                       fit_x4=state.fit_x4 + sx4, fit_y=state.fit_y + sy, fit_xy=state.fit_xy + sxy,
+                       fit_xxy=state.fit_xxy + sxxy, fit_yy=state.fit_yy + syy)
 
 
 @dataclass(frozen=True, slots=True)
