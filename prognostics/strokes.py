@@ -71,18 +71,20 @@ class StrokeState:
     sum_wxx: float = 0.0
 
     def to_dict(self) -> dict:
-        return {name: (None if isinstance(v := getattr(self, name), float) and math.isnan(v) else v)
-                for name in self.__slots__}
+        """JSON-ready: a NaN (no run under way) is None (``v != v`` holds for NaN alone)."""
+        values = (getattr(self, name) for name in self.__slots__)
+        return {name: (None if v != v else v) for name, v in zip(self.__slots__, values)}
 
     @classmethod
     def from_dict(cls, d: dict) -> "StrokeState":
-        def value(k, v):
-            if k == "open":
-                return bool(v)
-            if k in ("runs", "samples"):
-                return int(v)
-            return math.nan if v is None else float(v)
-        return cls(**{k: value(k, v) for k, v in d.items()})
+        out = {k: (math.nan if v is None else float(v)) for k, v in d.items()}
+        for name, kind in _NOT_FLOAT:
+            if name in d:
+                out[name] = kind(d[name])
+        return cls(**out)
+
+
+_NOT_FLOAT = (("open", bool), ("runs", int), ("samples", int))
 
 
 @dataclass(frozen=True, slots=True)
