@@ -91,7 +91,7 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
     # outermost: request ids, latency and (JSON logs) the access line of every answer
     app.add_middleware(RequestObserver, on_finish=logs.access_line if settings.log_format == "json" else None)
     errors.register(app)
-    added: dict[int, list] = {}  # what each include added to the app's routes
+    hot: list = []  # the telemetry router's routes
     for router, prefix in ((health.router, ""), (metrics.router, ""), (models.router, API_PREFIX),
                            (valves.router, API_PREFIX), (telemetry.router, API_PREFIX),
                            (maintenance.router, API_PREFIX), (scorecard.router, API_PREFIX),
@@ -99,13 +99,13 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
                            (alarms.router, API_PREFIX), (webhook_routes.router, API_PREFIX)):
         before = len(app.router.routes)
         app.include_router(router, prefix=prefix)
-        added[id(router)] = app.router.routes[before:]
+        if router is telemetry.router:
+            hot = app.router.routes[before:]
     install_dashboard(app)
     # the OpenAPI document lists the routes in the order above; requests are matched against
     # the telemetry routes first: routing tries the routes in order, and the ones before the
     # telemetry router cost the most frequent request ~0.1 ms. No other route matches a
     # telemetry path (tests/app/api/test_routing.py), so every request reaches the same route.
     openapi.install(app, routes=list(app.router.routes))
-    hot = added[id(telemetry.router)]
     app.router.routes[:] = [*hot, *(r for r in app.router.routes if all(r is not h for h in hot))]
     return app

@@ -18,7 +18,7 @@ DAY_S = 86400.0
 SPREAD_Z = 2.0  # rate bounds at mean -+ 2 std of the daily rates
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class UsageRate:
     """Running daily-rate statistics of one life (a value: ``advance`` returns a new one)."""
 
@@ -38,9 +38,8 @@ class UsageRate:
         return cls(**d) if d else None
 
     def to_dict(self) -> dict[str, Any]:
-        # asdict's generic recursion (a deepcopy per field) costs ~15 us; this runs per batch
-        return {"start_t": self.start_t, "day_start_t": self.day_start_t, "day_start_usage_s": self.day_start_usage_s,
-                "days": self.days, "mean": self.mean, "m2": self.m2}
+        # not dataclasses.asdict: its generic recursion (a deepcopy per field) costs ~15 us a batch
+        return {name: getattr(self, name) for name in self.__slots__}
 
     def advance(self, t: float, usage_s: float) -> "UsageRate":
         """After a batch that ends at ``t`` with the life's usage at ``usage_s``: every day
