@@ -8,10 +8,11 @@ import math
 import os
 from collections.abc import Sequence
 from concurrent.futures import Executor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from prognostics.calibration import ForecastRecord, forecast_spread_s
 from prognostics.errors import TelemetryError
 from prognostics.rul import RulDistribution, Summary, WearTrend, rul_distribution, stroke_time_s
 from prognostics.strokes import StrokeState, friction_correction, update_strokes
@@ -44,6 +45,8 @@ class ValveEstimate:
     trend: WearTrend = field(default_factory=WearTrend)
     # full-voltage runs: the friction their steady speed gives against the filter's (prognostics.strokes)
     strokes: StrokeState = field(default_factory=StrokeState)
+    # past tracking forecasts: how far they were revised calibrates the intervals (prognostics.calibration)
+    forecasts: ForecastRecord = field(default_factory=ForecastRecord)
     last_t: float | None = None
     last_command_ma: float | None = None
     samples: int = 0
@@ -57,7 +60,7 @@ class ValveEstimate:
     def to_dict(self) -> dict:
         return {"filter": self.filter.to_dict(), "usage": self.usage.to_dict(),
                 "growth": self.growth.to_dict(), "trend": self.trend.to_dict(), "strokes": self.strokes.to_dict(),
-                "last_t": self.last_t, "last_command_ma": self.last_command_ma, "samples": self.samples,
+                "forecasts": self.forecasts.to_dict(), "last_t": self.last_t, "last_command_ma": self.last_command_ma, "samples": self.samples,
                 "converged_usage_s": self.converged_usage_s, "reacquisitions": self.reacquisitions}
 
     @classmethod
@@ -65,8 +68,9 @@ class ValveEstimate:
         # estimates stored before the growth was tracked start recording it now
         growth = GrowthState.from_dict(d["growth"]) if "growth" in d else GrowthState()
         strokes = StrokeState.from_dict(d["strokes"]) if "strokes" in d else StrokeState()
+        forecasts = ForecastRecord.from_dict(d["forecasts"]) if "forecasts" in d else ForecastRecord()
         return cls(filter=FilterState.from_dict(d["filter"]), usage=UsageState.from_dict(d["usage"]), growth=growth,
-                   trend=WearTrend.from_dict(d["trend"]), strokes=strokes,
+                   trend=WearTrend.from_dict(d["trend"]), strokes=strokes, forecasts=forecasts,
                    last_t=None if d["last_t"] is None else float(d["last_t"]),
                    last_command_ma=None if d["last_command_ma"] is None else float(d["last_command_ma"]),
                    samples=int(d["samples"]),
@@ -201,7 +205,7 @@ def _finish(work: _Work) -> IngestResult:
     new = ValveEstimate(
         filter=FilterState(mean=work.x, cov=work.p, log_wear_noise=float(log_rho), converged=bool(converged),
                            repairs=fs.repairs + int(repairs)),
-        usage=usage, growth=growth, trend=trend, strokes=strokes, last_t=float(work.t[-1]), last_command_ma=float(work.u[-1]),
+        usage=usage, growth=growth, trend=trend, strokes=strokes, forecasts=estimate.forecasts, last_t=float(work.t[-1]), last_command_ma=float(work.u[-1]),
         samples=estimate.samples + n, converged_usage_s=converged_usage_s,
         reacquisitions=estimate.reacquisitions + int(reacq))
     return IngestResult(estimate=new, omega_rad_s=omega, friction=b, wear_rate=w, friction_var=pbb,
@@ -258,7 +262,8 @@ def ingest_and_predict_many(
     another thread does its Python work.
 
     Each item is (params, tuning, surrogate, estimate, t_s, command_ma, position_deg); results
-    are (ingest result, prognosis of its new estimate), in order. Validation errors are raised
+    are (ingest result, prognosis of its new estimate), in order; the result's estimate has the
+    prognosis in its forecast record (``record_forecast``). Validation errors are raised
     before any filtering starts.
     """
     works = [_prepare(p, tu, est, t, u, y) for p, tu, _, est, t, u, y in items]
@@ -266,7 +271,8 @@ def ingest_and_predict_many(
 
     def one(wk: _Work) -> tuple[IngestResult, Prognosis]:
         result = _finish(_filter(wk))
-        return result, predict(wk.params, wk.tuning, surrogates[id(wk)], result.estimate)
+        prognosis = predict(wk.params, wk.tuning, surrogates[id(wk)], result.estimate)
+        return replace(result, estimate=record_forecast(result.estimate, prognosis)), prognosis
 
     return _each(one, works, executor)
 
@@ -299,6 +305,8 @@ class Prognosis:
     in_domain: bool
     unbounded_fraction: float
     trend_slope: float
+    # what this valve's forecast record scaled a tracking prognosis's spreads by (1 otherwise)
+    interval_factor: float = 1.0
 
 
 def _friction_log_std(fs: FilterState) -> float:
@@ -422,11 +430,14 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
         mean_bw[0] = b_mean * math.exp(correction.log_ratio)
         _set_variance(cov_bw, 0, cov_bw[0, 0] + correction.log_ratio_var * mean_bw[0] ** 2)
     profile = None
+    interval_factor = 1.0
     if use_trend and use_trend_line:
         # the spreads above each count their error at its plausible size and as if independent
         # of the others; a tracking prognosis scales them all by what was realized against the
-        # simulator's truth (``interval_scale``)
-        scale = tuning.interval_scale
+        # simulator's truth (``interval_scale``) and by how far this valve's own forecasts were
+        # revised against their spreads (``prognostics.calibration``)
+        interval_factor = estimate.forecasts.factor()
+        scale = tuning.interval_scale * interval_factor
         cov_bw *= scale * scale
         if isinstance(share, ShareEstimate):
             share = lognormal_share(share.mu, scale * share.sigma)
@@ -459,5 +470,21 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
         rul_full_motion_s=dist.rul_full_motion_s, eol_usage_s=dist.eol_usage_s,
         converged=usable, converged_usage_s=estimate.converged_usage_s, status=status,
         in_domain=dist.in_domain_fraction >= 0.99 if surrogate is not None else False,
-        unbounded_fraction=dist.unbounded_fraction, trend_slope=slope)
+        unbounded_fraction=dist.unbounded_fraction, trend_slope=slope, interval_factor=interval_factor)
+
+
+def record_forecast(estimate: ValveEstimate, prognosis: Prognosis) -> ValveEstimate:
+    """``estimate`` with ``prognosis`` (its own, from ``predict``) in its forecast record, when it
+    is a tracking forecast every draw of which reaches end of life; unchanged otherwise.
+
+    The record calibrates later prognoses' intervals (``prognostics.calibration``), so a
+    prediction depends on the forecasts made before it: the service records the prognosis of
+    every accepted batch, and the evaluation does the same."""
+    r = prognosis.rul_s
+    if prognosis.status != "tracking" or prognosis.unbounded_fraction > 0 or not (
+            math.isfinite(r.p05) and math.isfinite(r.p95) and r.p95 > r.p05):
+        return estimate
+    u = estimate.usage_time_s
+    spread = forecast_spread_s(r.p05, r.p95) / prognosis.interval_factor
+    return replace(estimate, forecasts=estimate.forecasts.add(u, u + r.p50, spread))
 

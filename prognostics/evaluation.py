@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from prognostics import metrics
-from prognostics.estimate import ingest, initial_estimate, predict
+from prognostics.estimate import ingest_and_predict_many, initial_estimate, predict
 from prognostics.family import ValveType, draw_family
 from prognostics.simulate import Scenario, Simulation, paper_scenarios, simulate
 from prognostics.surrogate import SurrogateFit, fit_surrogate
@@ -99,9 +99,10 @@ def run_scenario(scenario: Scenario, params: ValveParams, tuning: FilterTuning, 
     for s in range(0, n, per_batch):
         e = min(s + per_batch, n)
         started = time.perf_counter()
-        res = ingest(params, tuning, est, tel.t_s[s:e], tel.command_ma[s:e], tel.position_deg[s:e])
+        # what the service does with a batch: filter, predict, record the forecast
+        (res, prog), = ingest_and_predict_many(
+            [(params, tuning, surrogate, est, tel.t_s[s:e], tel.command_ma[s:e], tel.position_deg[s:e])])
         est = res.estimate
-        prog = predict(params, tuning, surrogate, est)
         compute += time.perf_counter() - started
         paper = predict(params, tuning, surrogate, est, use_trend=False)
         fr[s:e], fr_var[s:e], wr[s:e], wr_var[s:e] = res.friction, res.friction_var, res.wear_rate, res.wear_rate_var

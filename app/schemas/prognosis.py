@@ -89,7 +89,7 @@ def prognosis_document(p: LibraryPrognosis, *, rul_cap_s: float) -> dict[str, An
         "rul_unbounded_reason": unbounded_reason(p), "converged": p.converged,
         "converged_usage_s": _finite(p.converged_usage_s), "status": p.status,
         "in_domain": p.in_domain, "unbounded_fraction": _finite(p.unbounded_fraction),
-        "wear_trend_slope": _finite(p.trend_slope),
+        "wear_trend_slope": _finite(p.trend_slope), "interval_factor": _finite(p.interval_factor),
     }
 
 
@@ -164,6 +164,11 @@ class Prognosis(BaseModel):
     wear_trend_slope: float | None = Field(
         None, description="learned change of the wear rate with the log of the friction, dw_b/d ln b, s/rad^2 "
                           "(0: constant wear rate, eq. 26)")
+    interval_factor: float | None = Field(
+        None, description="what this valve's own forecast record scaled the spreads of a tracking prognosis by: "
+                          "how far its earlier EOL forecasts were revised against how much their spreads "
+                          "narrowed (below 1: the intervals are narrowed; 1 while learning and before there is "
+                          "a record; see docs/api.md)")
     ne107: Ne107 | None = Field(None, description="NAMUR NE 107 status (as of the batch; GET adds stale telemetry)")
 
 

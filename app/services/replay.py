@@ -30,7 +30,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from prognostics import FilterTuning, SurrogateFit, ValveEstimate, ValveParams, ingest, ingest_and_predict_many
+from prognostics import FilterTuning, SurrogateFit, ValveEstimate, ValveParams, ingest_and_predict_many
 from prognostics import initial_estimate
 from sqlalchemy.orm import Session
 
@@ -227,7 +227,8 @@ def _replay_batches(m: _Model, policy: ReplayPolicy, at: _Progress, batches: lis
                     job: tuple[str, int, int]) -> tuple[_Progress, TravelCheck | None, int]:
     """Batch by batch, exactly as ingestion filtered them (the same batch boundaries; loop-fault
     samples left out; a batch none of whose samples reached the filter leaves the estimate as it
-    was), predicting only after the last batch that reached the filter -> the progress, the last
+    was), each predicted as ingestion predicted it (its forecast joins the estimate's record), the
+    prognosis kept from the last batch that reached the filter -> the progress, the last
     batch's travel check and its loop-fault samples. ``job`` is (valve_id, life, model_version)."""
     valve_id, life, model_version = job
     fed = []
@@ -240,15 +241,16 @@ def _replay_batches(m: _Model, policy: ReplayPolicy, at: _Progress, batches: lis
     for i, ((_, t, _, _), arrays) in enumerate(zip(batches, fed)):
         if arrays[0].size:
             before_s = float(estimate.usage_time_s)
+            # every batch predicted, as it was live: each tracking forecast joins the estimate's
+            # record, which calibrates the next prognosis's intervals (prognostics.calibration)
+            (result, predicted), = ingest_and_predict_many([(m.params, m.tuning, m.fit, estimate, *arrays)])
             if i == last_fed:
-                (result, predicted), = ingest_and_predict_many([(m.params, m.tuning, m.fit, estimate, *arrays)])
                 rate, prognosis = prognosis_record(
                     valve_id=valve_id, life=life, model_version=model_version,
                     estimate_model_version=model_version, surrogate_version=m.surrogate_version,
                     tuning=m.tuning, rate=rate, usage_before_s=before_s, estimate=result.estimate,
                     prognosis=predicted, t0=float(t[0]), t1=float(t[-1]))
             else:
-                result = ingest(m.params, m.tuning, estimate, *arrays)
                 rate = advance_rate(rate, t0=float(t[0]), usage_before_s=before_s, t1=float(t[-1]),
                                     usage_s=float(result.estimate.usage_time_s))
             estimate = result.estimate

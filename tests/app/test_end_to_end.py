@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from prognostics import FilterTuning, SurrogateFit, ValveParams, ingest, initial_estimate, predict
+from prognostics import FilterTuning, SurrogateFit, ValveParams, ingest_and_predict_many, initial_estimate
 from prognostics.simulate import paper_scenarios, simulate
 
 from app.repositories import valve_models as models_repo
@@ -33,8 +33,10 @@ def test_valve_streamed_to_eol_matches_library(registered, db):
                 "command_ma": tel.command_ma[sl].tolist(), "position_deg": tel.position_deg[sl].tolist()}
         response = registered.post(f"{API}/telemetry", json={"batches": [body]})
         assert response.status_code == 200, response.text
-        estimate = ingest(params, tuning, estimate, t[sl], tel.command_ma[sl], tel.position_deg[sl]).estimate
-        expected.append(prognosis_document(predict(params, tuning, fit, estimate), rul_cap_s=tuning.rul_cap_s))
+        (result, prognosis), = ingest_and_predict_many(
+            [(params, tuning, fit, estimate, t[sl], tel.command_ma[sl], tel.position_deg[sl])])
+        estimate = result.estimate
+        expected.append(prognosis_document(prognosis, rul_cap_s=tuning.rul_cap_s))
 
     history = registered.get(f"{API}/valves/v1/history", params={"limit": 10_000}).json()["items"]
     assert len(history) == len(expected)

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import orjson
 import pytest
-from prognostics import FilterTuning, SurrogateFit, ValveParams, ingest, initial_estimate, predict
+from prognostics import FilterTuning, SurrogateFit, ValveParams, ingest_and_predict_many, initial_estimate
 
 from app.repositories import valve_models as models_repo
 from app.repositories.samples import unpack
@@ -20,9 +20,11 @@ from tests.app.stored import batches_of
 def _library_prognosis(batches, surrogate):
     params, tuning = ValveParams(), FilterTuning()
     estimate = initial_estimate(params, tuning)
-    for b in batches:
-        estimate = ingest(params, tuning, estimate, b.t, b.command_ma, b.position_deg).estimate
-    return prognosis_document(predict(params, tuning, surrogate, estimate), rul_cap_s=tuning.rul_cap_s)
+    for b in batches:  # as the service does: each batch filtered, predicted and its forecast recorded
+        (result, prognosis), = ingest_and_predict_many(
+            [(params, tuning, surrogate, estimate, b.t, b.command_ma, b.position_deg)])
+        estimate = result.estimate
+    return prognosis_document(prognosis, rul_cap_s=tuning.rul_cap_s)
 
 
 def _serving_fit(db, model_id="m1"):
