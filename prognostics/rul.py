@@ -17,7 +17,8 @@ slope fix q at the history's centroid up to its mirror 1 - q (``friction_wear_sh
 rate ahead follows each of the two paths (``RateProfile``), alternate draws taking either. The
 predictor integrates db/dt = w(b') b' omega_ss(b')^2 to EOL along them, which reduces exactly to
 eq. 26 when the slope is zero; a negative slope, which neither mode gives, is extrapolated as
-the line w + slope ln(b' / b).
+the line w + slope ln(b' / b), no steeper than the steepest rise the two modes give (w / 2, at
+q = 1/2): a short history's noise then moves the rate ahead, it does not stop the wear.
 
 Decisions: w_b is drawn through its logarithm, so every draw wears; draws whose trend stops wear
 before EOL never reach it and get RUL = rul_cap_s, counted in ``unbounded_fraction``; draws already past the threshold get
@@ -258,16 +259,21 @@ class WearTrend:
 
     def slope(self, params: ValveParams, min_span: float) -> float:
         """d w_b / d ln b by least squares; 0 until the friction estimates span ``min_span`` of the
-        way from new to EOL in ln b (its uncertainty is ``slope_var``, which the predictor draws in)."""
+        way from new to EOL in ln b (its uncertainty is ``slope_var``, which the predictor draws in).
+
+        A fall is bounded by half the mean rate, the steepest rise the two wear modes give
+        (2 q (1 - q) w at q = 1/2): neither gives a fall, so it is the history's noise, and
+        along a steeper line a short history's scatter would stop the wear before EOL (the
+        line stays positive for a friction growth of e^2, past the supported envelope's)."""
         if self.n < 20:
             return 0.0
-        _, _, var_x, var_w, cov = self._moments()
+        _, mw, var_x, var_w, cov = self._moments()
         if var_x <= 0 or var_w <= 0:
             return 0.0
         span = math.sqrt(12.0 * var_x)  # the range of a uniformly covered interval
         if span < min_span * math.log(params.eol_friction / params.friction):
             return 0.0
-        return cov / var_x
+        return max(cov / var_x, -0.5 * mw) if mw > 0.0 else cov / var_x
 
     def rate_at(self, b: float, slope: float) -> float | None:
         """The trend's wear rate at friction ``b`` (None until 30 points): where the slope is

@@ -118,6 +118,28 @@ def test_a_falling_trend_follows_its_line():
     assert WearTrend().add(b[:29], b[:29], 0.0).rate_at(1.0, 0.0) is None  # too few points
 
 
+def test_a_steep_fall_is_bounded_by_half_the_mean_rate_and_the_wear_goes_on():
+    """A short history whose scatter gives w_b(b) = 1e-3 - 8e-3 ln(b / 1.2), eight times the rate
+    per unit ln b (a falling valve type's first trend): the slope used is -mw / 2 exactly, and
+    every draw of the prediction reaches EOL where the raw line would have stopped most."""
+    b = np.linspace(1.2, 1.25, 300)
+    w = 1e-3 - 8e-3 * np.log(b / 1.2)
+    trend = WearTrend().add(b, w, 0.0)
+    slope = trend.slope(P, 0.05)
+    assert slope == pytest.approx(-0.5 * np.mean(w), rel=1e-12)
+    raw = np.polyfit(np.log(b), w, 1)[0]
+    assert raw == pytest.approx(-8e-3, rel=1e-9)
+    at = float(b[-1])
+    cov = np.diag([1e-8, 0.05**2])
+    mean_bw = np.array([at, np.log(trend.rate_at(at, slope))])
+    bounded = rul_distribution(P, FIT, mean_bw, cov, fraction(0.9), usage_time_s=0.0, trend_slope=slope,
+                               rul_cap_s=1e9)
+    unbounded = rul_distribution(P, FIT, mean_bw, cov, fraction(0.9), usage_time_s=0.0, trend_slope=raw,
+                                 rul_cap_s=1e9)
+    assert bounded.unbounded_fraction == 0.0 and bounded.rul_s.mean < 1e9
+    assert unbounded.unbounded_fraction == 1.0
+
+
 def _both_modes_path(q0: float, x: np.ndarray) -> np.ndarray:
     """Oracle: the lumped rate (units of its start) along ln b from x[0] with friction wear the
     share q0 there, by RK4 on dv/dx = 2 w_b v / (w_b + v) (module docstring of prognostics.rul)."""
