@@ -60,7 +60,8 @@ class ValveEstimate:
     def to_dict(self) -> dict:
         return {"filter": self.filter.to_dict(), "usage": self.usage.to_dict(),
                 "growth": self.growth.to_dict(), "trend": self.trend.to_dict(), "strokes": self.strokes.to_dict(),
-                "forecasts": self.forecasts.to_dict(), "last_t": self.last_t, "last_command_ma": self.last_command_ma, "samples": self.samples,
+                "forecasts": self.forecasts.to_dict(), "last_t": self.last_t,
+                "last_command_ma": self.last_command_ma, "samples": self.samples,
                 "converged_usage_s": self.converged_usage_s, "reacquisitions": self.reacquisitions}
 
     @classmethod
@@ -205,7 +206,8 @@ def _finish(work: _Work) -> IngestResult:
     new = ValveEstimate(
         filter=FilterState(mean=work.x, cov=work.p, log_wear_noise=float(log_rho), converged=bool(converged),
                            repairs=fs.repairs + int(repairs)),
-        usage=usage, growth=growth, trend=trend, strokes=strokes, forecasts=estimate.forecasts, last_t=float(work.t[-1]), last_command_ma=float(work.u[-1]),
+        usage=usage, growth=growth, trend=trend, strokes=strokes, forecasts=estimate.forecasts,
+        last_t=float(work.t[-1]), last_command_ma=float(work.u[-1]),
         samples=estimate.samples + n, converged_usage_s=converged_usage_s,
         reacquisitions=estimate.reacquisitions + int(reacq))
     return IngestResult(estimate=new, omega_rad_s=omega, friction=b, wear_rate=w, friction_var=pbb,
