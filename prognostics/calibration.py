@@ -11,6 +11,11 @@ past tracking forecasts; the factor c is the root mean ratio of squared revision
 over the forecasts made at most ``LAG`` of the latest one's usage time ago, shrunk to 1 (trust
 the model) by ``PRIOR_WEIGHT`` against the number of lag-spaced stretches the record spans.
 
+A forecast whose spread is less than half the one before it starts a new record: a batch's
+information narrows a spread a little, so a halving is the model changing (the growth share
+measured, the trend's slope taken up), and forecasts made before it, wider by the model's own
+choice, would say nothing of the spreads after it but make them look too wide.
+
 What revisions cannot see: an offset that every forecast shares (a friction estimate biased
 by the same amount throughout moves every EOL alike and revises nothing). The factor only
 scales the modelled spread, which holds that offset's plausible size.
@@ -36,6 +41,8 @@ MIN_FACTOR, MAX_FACTOR = 0.25, 4.0
 MAX_RECORDS = 32
 # usage time between kept forecasts at first, s
 FIRST_SPACING_S = 60.0
+# a forecast whose spread is below this share of the latest one's starts a new record
+REGIME_CHANGE = 0.5
 # a 90% interval's half-width in standard deviations of a normal
 Z90 = 1.6448536269514722
 
@@ -68,8 +75,11 @@ class ForecastRecord:
     def add(self, usage_s: float, eol_s: float, spread_s: float) -> "ForecastRecord":
         """The record with a forecast made at ``usage_s`` (EOL median ``eol_s``, standard
         deviation ``spread_s`` before the factor) as the latest one; it joins the history when
-        it comes at least the spacing after the last kept one."""
+        it comes at least the spacing after the last kept one, and starts a new record when its
+        spread is below ``REGIME_CHANGE`` of the latest one's."""
         latest = (float(usage_s), float(eol_s), float(spread_s))
+        if self.latest is not None and spread_s < REGIME_CHANGE * self.latest[2]:
+            return ForecastRecord((latest[0],), (latest[1],), (latest[2],), latest, FIRST_SPACING_S)
         if self.usage_s and usage_s - self.usage_s[-1] < self.spacing_s:
             return ForecastRecord(self.usage_s, self.eol_s, self.spread_s, latest, self.spacing_s)
         us, es, ss = self.usage_s + (latest[0],), self.eol_s + (latest[1],), self.spread_s + (latest[2],)

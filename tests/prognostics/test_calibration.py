@@ -94,6 +94,18 @@ def test_the_history_stays_bounded_sorted_and_keeps_its_first_forecast(steps):
     assert ForecastRecord.from_dict(record.to_dict()) == record
 
 
+def test_a_halved_spread_starts_a_new_record():
+    usage = 600.0 * np.arange(1, 21)
+    spread = np.full(20, 1000.0)
+    spread[12:] = 400.0  # the model changed at the 13th forecast
+    eol = 1e5 + 50.0 * np.arange(20)
+    record = _record(usage, eol, spread)
+    assert record.usage_s == tuple(usage[12:]) and record.spacing_s == FIRST_SPACING_S
+    assert _record(usage[:13], eol[:13], np.full(13, 1000.0) * 0.99 ** np.arange(13)).usage_s == tuple(usage[:13])
+    # the fresh record's first forecasts were all made after the change: its factor is its own
+    assert record.factor() == _record(usage[12:], eol[12:], spread[12:]).factor()
+
+
 def test_forecast_spread_is_a_normals_std_from_its_90_percent_interval():
     assert forecast_spread_s(-1.6448536269514722, 1.6448536269514722) == pytest.approx(1.0, rel=1e-15)
 
