@@ -202,7 +202,7 @@ def _finish(work: _Work) -> IngestResult:
             speed = params.steady_speed(b[seg])
             growth = update_growth(growth, dt[seg], step[seg], w[seg] * speed * speed * dt[seg])
 
-    strokes = update_strokes(estimate.strokes, params, work.u_prev, work.t, work.theta_d, work.y, b, cum_usage, dt)
+    strokes = update_strokes(estimate.strokes, params, work.u_prev, work.t, work.theta_d, work.y, cum_usage, dt)
     new = ValveEstimate(
         filter=FilterState(mean=work.x, cov=work.p, log_wear_noise=float(log_rho), converged=bool(converged),
                            repairs=fs.repairs + int(repairs)),
@@ -425,7 +425,8 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
     # the paper's prediction draws from the filter's own covariance
     cov_bw = (prediction_covariance(params, fs, estimate.trend, slope, tuning, share_measured=share_measured)
               if use_trend else fs.cov[2:4, 2:4])
-    correction = friction_correction(estimate.strokes) if use_trend and use_trend_line else None
+    correction = (friction_correction(estimate.strokes, b_mean, estimate.usage_time_s)
+                  if use_trend and use_trend_line else None)
     if correction is not None:
         # the friction full-voltage runs give: eq. 18 is exact at steady speed, the lumped
         # model's transients are not once the resistance has grown

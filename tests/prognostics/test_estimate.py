@@ -243,17 +243,19 @@ def test_the_spread_of_the_share_takes_in_how_far_it_has_moved_lately():
 def test_the_friction_full_voltage_runs_give_moves_the_prediction():
     """A measured plateau friction 2% above the filter's starts the RUL integral there."""
     from prognostics.rul import trend_life_integral
-    from prognostics.strokes import MIN_RUNS, StrokeState
+    from prognostics.strokes import MIN_RUNS, StrokeState, _record_run
 
     longer = simulate(Scenario("s", 2e-3, 0.0, 0.7, duration_s=2400.0), P, rng=np.random.default_rng(7))
     est = run(initial_estimate(P, T), longer.telemetry, [])
     fit = fit_surrogate(P)
     plain = predict(P, T, fit, replace(est, strokes=StrokeState()))
-    x = math.log(1.02)
-    measured = StrokeState(runs=MIN_RUNS, sum_w=float(MIN_RUNS), sum_w2=float(MIN_RUNS), sum_wx=MIN_RUNS * x,
-                           sum_wxx=MIN_RUNS * x * x)
-    shifted = predict(P, T, fit, replace(est, strokes=measured))
     b = est.filter.mean[2]
+    # runs over the last minute of usage, each 2% above the filter's friction, 0.01% apart
+    acc = np.zeros(1 + len(StrokeState().lines))
+    for u in np.linspace(est.usage_time_s - 60.0, est.usage_time_s, MIN_RUNS + 2):
+        _record_run(acc, u, math.log(1.02 * b), 1e-8)
+    measured = StrokeState(runs=int(acc[0]), lines=tuple(acc[1:]))
+    shifted = predict(P, T, fit, replace(est, strokes=measured))
     w = est.trend.rate_at(b, plain.trend_slope)
     expected = (trend_life_integral(P, np.array([1.02 * b]), np.array([w]), plain.trend_slope)[0]
                 / trend_life_integral(P, np.array([b]), np.array([w]), plain.trend_slope)[0])
