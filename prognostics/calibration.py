@@ -6,9 +6,9 @@ errors are a third of that, on others about all of it (family evaluation, docs/e
 The valve's own record tells them apart without the truth. A forecast that is calibrated and
 unbiased is revised, on average, by as much as its spread narrows: between an earlier forecast
 k (EOL e_k, standard deviation s_k) and the latest one (e, s), E[(e - e_k)^2] = c^2 (s_k^2 - s^2)
-when the modelled spreads are c times too wide or narrow. The record keeps a thinned history of
-past tracking forecasts; the factor c is the root mean ratio of squared revision to narrowing
-over the forecasts made at most ``LAG`` of the latest one's usage time ago, shrunk to 1 (trust
+when the realized errors are c times the modelled spreads. The record keeps a thinned history
+of past tracking forecasts; the factor c is the root mean ratio of squared revision to
+narrowing over the forecasts made by ``LAG`` of the latest one's usage time, shrunk to 1 (trust
 the model) by ``PRIOR_WEIGHT`` against the number of lag-spaced stretches the record spans.
 
 A forecast whose spread is less than half the one before it starts a new record: a batch's
@@ -35,7 +35,8 @@ from dataclasses import dataclass
 LAG = 0.8
 # weight of the model's own spread (factor 1) against each lag-spaced stretch of the record
 PRIOR_WEIGHT = 2.0
-# the factor stays within these bounds (a guard: the family's valves measured 0.6-1.1)
+# the factor stays within these bounds (a guard: the tuning family's valves measured 0.6-1.1;
+# a valve whose forecasts swung by a third, type707-04, reached the upper one)
 MIN_FACTOR, MAX_FACTOR = 0.25, 4.0
 # most forecasts kept: when full, every other one is dropped and the spacing doubles
 MAX_RECORDS = 32
