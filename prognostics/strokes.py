@@ -50,7 +50,10 @@ RECENT = 4
 # that holds too few runs, 1/9.
 LINE_POWERS = (36.0, 8.0)
 _LINE_SUMS = 10
-USAGE_UNIT_S = 3600.0  # usage in the sums, in this unit (the weights' powers stay in range)
+USAGE_UNIT_S = 3600.0  # usage in the sums, in this unit
+# a run's recency is (v / reference)^p; the reference moves up to v when v passes twice it, and
+# the sums are rescaled with it (exactly: the line and its variance are homogeneous in the
+# recency), so the weights stay within 2^p of 1 however long the life
 # the correction is used once its standard error (in ln b) is this small, over this many runs
 MAX_STANDARD_ERROR = 0.005
 MIN_RUNS = 3
@@ -84,6 +87,7 @@ class StrokeState:
     # per memory (``LINE_POWERS``), the sums of w, w v, w v^2, w y, w v y, w y^2, w r, w r v,
     # w r v^2 and r
     lines: tuple[float, ...] = (0.0,) * (_LINE_SUMS * len(LINE_POWERS))
+    recency_ref: float = 1.0  # the usage (in USAGE_UNIT_S) the runs' recency is relative to
 
     def to_dict(self) -> dict:
         """JSON-ready: a NaN (no run under way) is None (``v != v`` holds for NaN alone)."""
@@ -132,7 +136,7 @@ def _left_off(noise_to_travel):
 
 @njit(cache=True)
 def _close(w, count, noise_deg, k, vu, r, acc):
-    """Record a finished plateau into acc (runs, then ``StrokeState.lines``).
+    """Record a finished plateau into acc (runs, ``StrokeState.lines``, the recency reference).
 
     ``w`` holds the plateau as ``_scan`` keeps it; ``count`` is its number of samples."""
     held = min(count, RECENT)  # its latest samples, not yet in the sums
@@ -185,12 +189,24 @@ def _close(w, count, noise_deg, k, vu, r, acc):
 @njit(cache=True)
 def _record_run(acc, usage_s, log_b, var):
     """Add one run, ln b_plateau = ``log_b`` with variance ``var`` measured at usage ``usage_s``,
-    to acc (runs, then ``StrokeState.lines``)."""
+    to acc (runs, then ``StrokeState.lines``, then the recency reference)."""
     v = usage_s / USAGE_UNIT_S
     y = log_b
     acc[0] += 1.0
+    ref = acc[-1]
+    if v > 2.0 * ref:  # the reference moves up to v: every sum scales with the recency it holds
+        for k in range(len(LINE_POWERS)):
+            f = (ref / v) ** LINE_POWERS[k]
+            a = 1 + _LINE_SUMS * k
+            for j in range(6):
+                acc[a + j] *= f
+            for j in range(6, 9):  # w r: the recency squared
+                acc[a + j] *= f * f
+            acc[a + 9] *= f
+        ref = v
+        acc[-1] = ref
     for k in range(len(LINE_POWERS)):
-        rec = v ** LINE_POWERS[k]
+        rec = (v / ref) ** LINE_POWERS[k]
         wt = rec / var
         a = 1 + _LINE_SUMS * k
         acc[a] += wt
@@ -271,7 +287,7 @@ def update_strokes(state: StrokeState, params: ValveParams, setpoint_before_rad:
     batch's first sample. Any split into batches gives the same state."""
     tau = params.inertia / (params.friction + params.motor_constant**2 / params.resistance)
     margin_deg = math.degrees(params.deadband) + MARGIN_NOISE_STD * params.position_noise
-    acc = np.array([state.runs, *state.lines], dtype=np.float64)
+    acc = np.array([state.runs, *state.lines, state.recency_ref], dtype=np.float64)
     w = np.array([state.t0, state.y0_deg, state.fit_n, state.fit_t, state.fit_y, state.fit_tt, state.fit_ty,
                   state.fit_u, *state.recent], dtype=np.float64)
     run_sp, run_t, is_open, count = _scan(
@@ -282,7 +298,7 @@ def update_strokes(state: StrokeState, params: ValveParams, setpoint_before_rad:
                        t0=float(w[0]), y0_deg=float(w[1]), fit_n=int(w[2]), fit_t=float(w[3]), fit_y=float(w[4]),
                        fit_tt=float(w[5]), fit_ty=float(w[6]), fit_u=float(w[7]),
                        recent=tuple(float(v) for v in w[8:]), samples=int(count), runs=int(acc[0]),
-                       lines=tuple(float(v) for v in acc[1:]))
+                       lines=tuple(float(v) for v in acc[1:-1]), recency_ref=float(acc[-1]))
 
 
 def plateau_friction(state: StrokeState, usage_s: float, memory: int = 0) -> tuple[float, float] | None:

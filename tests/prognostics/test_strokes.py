@@ -193,15 +193,39 @@ def test_state_round_trips_through_a_dict():
     assert StrokeState.from_dict(StrokeState().to_dict()).open is False
 
 
+def _recorded(usage_s, log_b, var) -> StrokeState:
+    """The state after runs ln b_plateau = ``log_b`` (variance ``var``) at ``usage_s``."""
+    from prognostics.strokes import _record_run
+
+    acc = np.zeros(2 + len(StrokeState().lines))
+    acc[-1] = StrokeState().recency_ref
+    for u, y in zip(usage_s, log_b):
+        _record_run(acc, u, y, var)
+    return StrokeState(runs=int(acc[0]), lines=tuple(acc[1:-1]), recency_ref=float(acc[-1]))
+
+
+def test_a_life_of_twenty_thousand_usage_hours_keeps_its_line():
+    """The recency weights are (v / reference)^36: a valve whose life runs to 20,000 usage hours
+    (a few a day for decades) would overflow them without the moving reference. The same runs
+    on a 2,000 times longer clock give the same line (it is affine in usage), read at the same
+    share of the record."""
+    rng = np.random.default_rng(5)
+    u = np.sort(rng.uniform(0.2, 10.0, 300)) * 3600.0  # a 10 h record
+    y = math.log(1.5) + 0.02 * u / u[-1] + rng.normal(0.0, 1e-3, u.size)
+    short, long = _recorded(u, y, 1e-6), _recorded(2000.0 * u, y, 1e-6)
+    assert all(math.isfinite(v) for v in long.lines) and long.recency_ref > 1e4
+    for memory in (0, 1):
+        a, b = plateau_friction(short, u[-1], memory), plateau_friction(long, 2000.0 * u[-1], memory)
+        assert b[0] == pytest.approx(a[0], rel=1e-9) and b[1] == pytest.approx(a[1], rel=1e-6)
+    assert StrokeState.from_dict(long.to_dict()) == long
+
+
 def test_the_long_memory_stands_in_where_the_short_one_holds_too_few_runs():
     """A few runs spread over the record: the 1/9 share's line is precise enough before the
     1/37 share's is (runs are recorded as measured, ln b_plateau and its variance)."""
     from prognostics.strokes import _record_run
 
-    acc = np.zeros(1 + len(StrokeState().lines))
-    for u in np.linspace(100.0, 1000.0, 40):
-        _record_run(acc, u, math.log(1.5), 5e-5)
-    state = StrokeState(runs=int(acc[0]), lines=tuple(acc[1:]))
+    state = _recorded(np.linspace(100.0, 1000.0, 40), np.full(40, math.log(1.5)), 5e-5)
     short, long = plateau_friction(state, 1000.0, 0), plateau_friction(state, 1000.0, 1)
     assert long[1] <= MAX_STANDARD_ERROR**2 < short[1]
     c = friction_correction(state, 1.0, 1000.0)
