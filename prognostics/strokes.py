@@ -135,32 +135,12 @@ def _left_off(noise_to_travel):
 
 
 @njit(cache=True)
-def _close(w, count, noise_deg, k, vu, r, acc):
-    """Record a finished plateau into acc (runs, ``StrokeState.lines``, the recency reference).
-
-    ``w`` holds the plateau as ``_scan`` keeps it; ``count`` is its number of samples."""
-    held = min(count, RECENT)  # its latest samples, not yet in the sums
-    first = RECENT - held
-    n, st, sy, stt, sty = w[2], w[3], w[4], w[5], w[6]
-    for j in range(first, RECENT):  # the slope over all of them gives the travel per sample
-        tj = w[8 + 3 * j] - w[0]
-        yj = w[9 + 3 * j] - w[1]
-        n += 1.0
-        st += tj
-        sy += yj
-        stt += tj * tj
-        sty += tj * yj
-    span = w[8 + 3 * (RECENT - 1)] - w[0]
-    den = n * stt - st * st
-    if n < 2.0 or not span > 0.0 or not den > 0.0:
-        return
-    travel = abs((n * sty - st * sy) / den) * span / (n - 1.0)  # deg per sample
-    m = _left_off(noise_deg / travel) if travel > 0.0 else RECENT
-    if m > held:
-        return
+def _with_held(w, first, last):
+    """The open plateau's least-squares sums (n, S_t, S_y, S_tt, S_ty) with its held samples
+    ``first``..``last - 1`` added, and the usage time at the last one added."""
     n, st, sy, stt, sty = w[2], w[3], w[4], w[5], w[6]
     u_end = w[7]
-    for j in range(first, RECENT - m):
+    for j in range(first, last):
         tj = w[8 + 3 * j] - w[0]
         yj = w[9 + 3 * j] - w[1]
         n += 1.0
@@ -169,6 +149,27 @@ def _close(w, count, noise_deg, k, vu, r, acc):
         stt += tj * tj
         sty += tj * yj
         u_end = w[10 + 3 * j]
+    return n, st, sy, stt, sty, u_end
+
+
+@njit(cache=True)
+def _close(w, count, noise_deg, k, vu, r, acc):
+    """Record a finished plateau into acc (runs, ``StrokeState.lines``, the recency reference).
+
+    ``w`` holds the plateau as ``_scan`` keeps it; ``count`` is its number of samples."""
+    held = min(count, RECENT)  # its latest samples, not yet in the sums
+    first = RECENT - held
+    # the slope over all of them gives the travel per sample
+    n, st, sy, stt, sty, _ = _with_held(w, first, RECENT)
+    span = w[8 + 3 * (RECENT - 1)] - w[0]
+    den = n * stt - st * st
+    if n < 2.0 or not span > 0.0 or not den > 0.0:
+        return
+    travel = abs((n * sty - st * sy) / den) * span / (n - 1.0)  # deg per sample
+    m = _left_off(noise_deg / travel) if travel > 0.0 else RECENT
+    if m > held:
+        return
+    n, st, sy, stt, sty, u_end = _with_held(w, first, RECENT - m)
     den = n * stt - st * st
     if n < MIN_PLATEAU_SAMPLES or not den > 0.0:
         return
