@@ -51,9 +51,6 @@ RECENT = 4
 LINE_POWERS = (36.0, 8.0)
 _LINE_SUMS = 10
 USAGE_UNIT_S = 3600.0  # usage in the sums, in this unit
-# a run's recency is (v / reference)^p; the reference moves up to v when v passes twice it, and
-# the sums are rescaled with it (exactly: the line and its variance are homogeneous in the
-# recency), so the weights stay within 2^p of 1 however long the life
 # the correction is used once its standard error (in ln b) is this small, over this many runs
 MAX_STANDARD_ERROR = 0.005
 MIN_RUNS = 3
@@ -87,7 +84,11 @@ class StrokeState:
     # per memory (``LINE_POWERS``), the sums of w, w v, w v^2, w y, w v y, w y^2, w r, w r v,
     # w r v^2 and r
     lines: tuple[float, ...] = (0.0,) * (_LINE_SUMS * len(LINE_POWERS))
-    recency_ref: float = 1.0  # the usage (in USAGE_UNIT_S) the runs' recency is relative to
+    # the usage v (in USAGE_UNIT_S) the runs' recency (v / recency_ref)^p is relative to: it moves
+    # up to v when a run's v passes twice it, the sums rescaled with it (exactly: the line and its
+    # variance are homogeneous in the recency), so the weights stay within 2^p of 1 however long
+    # the life
+    recency_ref: float = 1.0
 
     def to_dict(self) -> dict:
         """JSON-ready: a NaN (no run under way) is None (``v != v`` holds for NaN alone)."""
