@@ -119,19 +119,20 @@ def test_listing_sorts_by_category_most_severe_first(registered, samples, db):
 
 def test_stale_telemetry_by_the_servers_receive_time_and_the_models_rules(client, samples):
     body = model_body()
-    body["ne107"] = {"stale_after_s": 0.5, "planning_horizon_s": 3600.0}
+    # a limit wide enough that the GET right after the POST is inside it on a loaded CI host
+    body["ne107"] = {"stale_after_s": 3.0, "planning_horizon_s": 3600.0}
     created = client.put(f"{API}/models/m1", json=body)
     assert created.status_code == 201
     rules = created.json()["ne107"]
-    assert (rules["stale_after_s"], rules["planning_horizon_s"], rules["confidence"]) == (0.5, 3600.0, 0.9)
+    assert (rules["stale_after_s"], rules["planning_horizon_s"], rules["confidence"]) == (3.0, 3600.0, 0.9)
     client.put(f"{API}/valves/v1", json={"model_id": "m1"})
     # the samples' own timestamps are years old; only the receive time counts
     client.post(f"{API}/valves/v1/telemetry", json=samples.slice(0, 50).body())
     assert "stale_telemetry" not in [r["code"] for r in client.get(f"{API}/valves/v1").json()["ne107"]["reasons"]]
-    time.sleep(0.6)
+    time.sleep(3.1)
     reasons = {r["code"]: r for r in client.get(f"{API}/valves/v1").json()["ne107"]["reasons"]}
     assert set(reasons) == {"learning", "stale_telemetry"}
-    assert reasons["stale_telemetry"]["message"].endswith("(limit 0.5 s)")
+    assert reasons["stale_telemetry"]["message"].endswith("(limit 3 s)")
     assert "stale_telemetry" in [r["code"] for r in client.get(f"{API}/valves/v1/prognosis").json()["ne107"]["reasons"]]
     assert client.get(f"{API}/valves", params={"ne107": "check_function"}).json()["total"] == 1
     # changing only the rules keeps the model's version
