@@ -382,6 +382,70 @@ def _interp(x, xp, fp):
     return fp[lo] + t * (fp[hi] - fp[lo])
 
 
+@njit(cache=True, nogil=True)
+def _select(y, k, lo, hi):
+    """Reorder y[lo..hi] (no NaN) so that y[k] holds its sorted value, none larger before it and
+    none smaller after (Wirth's selection: Hoare partitions about the value at k)."""
+    while lo < hi:
+        pivot = y[k]
+        i, j = lo, hi
+        while i <= j:
+            while y[i] < pivot:
+                i += 1
+            while pivot < y[j]:
+                j -= 1
+            if i <= j:
+                y[i], y[j] = y[j], y[i]
+                i += 1
+                j -= 1
+        if j < k:
+            lo = i
+        if k < i:
+            hi = j
+
+
+@njit(cache=True, nogil=True)
+def _select_many(y, ks):
+    """Reorder y (no NaN) so that y[k] holds its sorted value for every k of the ascending ``ks``:
+    each selection splits the range and the positions left for the next ones (~3n comparisons
+    in all for a few ks, where one selection per k over what lies above the previous k, as
+    np.partition does, takes ~2n each)."""
+    m = ks.shape[0]
+    stack = np.empty((2 * m + 2, 4), dtype=np.int64)  # (first k, last k, lo, hi) still to select
+    stack[0, 0], stack[0, 1], stack[0, 2], stack[0, 3] = 0, m - 1, 0, y.shape[0] - 1
+    top = 1
+    while top > 0:
+        top -= 1
+        a, b, lo, hi = stack[top, 0], stack[top, 1], stack[top, 2], stack[top, 3]
+        mid = (a + b) // 2
+        k = ks[mid]
+        _select(y, k, lo, hi)
+        left, right = mid - 1, mid + 1
+        while left >= a and ks[left] == k:
+            left -= 1
+        while right <= b and ks[right] == k:
+            right += 1
+        if left >= a:
+            stack[top, 0], stack[top, 1], stack[top, 2], stack[top, 3] = a, left, lo, k - 1
+            top += 1
+        if right <= b:
+            stack[top, 0], stack[top, 1], stack[top, 2], stack[top, 3] = right, b, k + 1, hi
+            top += 1
+
+
+@njit(cache=True, nogil=True)
+def _order_statistics(x, ks):
+    """x with the values at ``ks`` (ascending) where a sort would put them, as np.partition(x, ks)
+    gives them. Its own selection when x holds no NaN and no zero (whose sign np.partition
+    and this one may place differently among equal values); np.partition otherwise."""
+    for i in range(x.shape[0]):
+        if not (x[i] < 0.0 or x[i] > 0.0):
+            return np.partition(x, ks)
+    y = x.copy()
+    _select_many(y, ks)
+    return y
+
+
 @njit(cache=True, nogil=True, fastmath=FASTMATH)
 def _summary(x, levels, out):
     """Mean then linear-interpolated percentiles at ``levels`` of x (numpy's default method)."""
@@ -392,7 +456,7 @@ def _summary(x, levels, out):
         lo = int(math.floor(levels[j] * (n - 1)))
         ks[2 * j] = lo
         ks[2 * j + 1] = min(lo + 1, n - 1)
-    y = np.partition(x, ks)  # order statistics only: O(n), not a full sort
+    y = _order_statistics(x, ks)  # order statistics only: O(n), not a full sort
     for j in range(levels.shape[0]):
         pos = levels[j] * (n - 1)
         lo = ks[2 * j]

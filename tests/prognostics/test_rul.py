@@ -4,10 +4,15 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from numba import njit
 
 from prognostics import ValveParams, fit_surrogate
 from prognostics.rul import (
+    _SUMMARY_LEVELS,
     WearTrend,
+    _order_statistics,
     quasi_steady_life_integral,
     rul_distribution,
     trend_life_integral,
@@ -265,3 +270,27 @@ def test_alternate_draws_follow_the_two_wear_mode_paths():
     assert d.rul_full_motion_s.p05 == pytest.approx(lives[0], rel=2e-3)
     assert d.rul_full_motion_s.p95 == pytest.approx(lives[1], rel=2e-3)
     assert d.rul_full_motion_s.mean == pytest.approx(0.5 * (lives[0] + lives[1]), rel=2e-3)
+
+
+_DRAW_VALUES = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=64),
+                         st.sampled_from([0.0, -0.0, 1.0, 2.0, 1e9, math.inf]))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(_DRAW_VALUES, min_size=1, max_size=1200))
+def test_order_statistics_match_numpy_partition(values):
+    """The summary's own selection puts exactly np.partition's values (bit for bit) at the
+    percentile positions, ties, infinities, zeros and NaN included."""
+    x = np.array(values, dtype=np.float64)
+    n = x.size
+    lo = np.floor(_SUMMARY_LEVELS * (n - 1)).astype(np.int64)
+    ks = np.stack([lo, np.minimum(lo + 1, n - 1)], axis=1).ravel()
+    got = _order_statistics(x, ks)
+    want = _numba_partition(x, ks)  # what the summary used before it had its own selection
+    assert got[ks].tobytes() == want[ks].tobytes()
+    assert sorted(map(repr, got.tolist())) == sorted(map(repr, x.tolist()))  # a permutation of x
+
+
+@njit
+def _numba_partition(x, ks):
+    return np.partition(x, ks)
