@@ -334,7 +334,13 @@ class WearTrend:
             # a trend stored when the line ran against b itself: its sums cannot be turned into
             # sums of ln b, so it starts again (the prognosis is `learning` for 30 points)
             return cls()
+        if d.keys() == _TREND_FIELDS:  # every field, as to_dict writes them: no per-key dispatch
+            return cls(int(d["n"]), float(d["sum_lb"]), float(d["sum_w"]), float(d["sum_lblb"]), float(d["sum_lbw"]),
+                       float(d["sum_ww"]), float(d["pending_s"]))
         return cls(**{k: (int(v) if k == "n" else float(v)) for k, v in d.items()})
+
+
+_TREND_FIELDS = frozenset(WearTrend.__slots__)
 
 
 @dataclass(frozen=True, slots=True)

@@ -92,10 +92,9 @@ class StrokeState:
 
     def to_dict(self) -> dict:
         """JSON-ready: a NaN (no run under way) is None (``v != v`` holds for NaN alone)."""
-        out = {name: (None if v != v else v)
-               for name in self.__slots__ if name not in _TUPLES for v in (getattr(self, name),)}
-        for name in _TUPLES:
-            out[name] = list(getattr(self, name))
+        out = {name: (None if v != v else v) for name in _SCALARS for v in (getattr(self, name),)}
+        out["recent"] = list(self.recent)
+        out["lines"] = list(self.lines)
         return out
 
     @classmethod
@@ -104,14 +103,31 @@ class StrokeState:
         ``lines`` of these lengths) starts over, as for a valve that has sent nothing yet."""
         if len(d.get("recent", ())) != 3 * RECENT or len(d.get("lines", ())) != _LINE_SUMS * len(LINE_POWERS):
             return cls()
+        if d.keys() == _FIELDS:  # every field, as to_dict writes them: no per-key dispatch
+            return cls(*[_stored_float(d[name]) if kind is None else kind(d[name]) for name, kind in _KINDS])
         out = {k: (math.nan if v is None else float(v)) for k, v in d.items() if k not in _TUPLES}
         for name, kind in _NOT_FLOAT:
             out[name] = kind(d[name])
-        return cls(**out, **{name: tuple(float(v) for v in d[name]) for name in _TUPLES})
+        return cls(**out, recent=tuple(map(float, d["recent"])), lines=tuple(map(float, d["lines"])))
 
 
 _NOT_FLOAT = (("open", bool), ("runs", int), ("samples", int), ("fit_n", int))
 _TUPLES = ("recent", "lines")
+_SCALARS = tuple(name for name in StrokeState.__slots__ if name not in _TUPLES)
+_FIELDS = frozenset(StrokeState.__slots__)
+
+
+def _stored_float(v) -> float:
+    return math.nan if v is None else float(v)
+
+
+def _float_tuple(values) -> tuple[float, ...]:
+    return tuple(map(float, values))
+
+
+# per field in order, how its stored value is read back (None: a float, None for NaN)
+_KINDS = tuple((name, dict(_NOT_FLOAT).get(name, _float_tuple if name in _TUPLES else None))
+               for name in StrokeState.__slots__)
 
 
 @dataclass(frozen=True, slots=True)
@@ -299,8 +315,8 @@ def update_strokes(state: StrokeState, params: ValveParams, setpoint_before_rad:
     return StrokeState(run_setpoint_rad=float(run_sp), run_start_t=float(run_t), open=bool(is_open),
                        t0=float(w[0]), y0_deg=float(w[1]), fit_n=int(w[2]), fit_t=float(w[3]), fit_y=float(w[4]),
                        fit_tt=float(w[5]), fit_ty=float(w[6]), fit_u=float(w[7]),
-                       recent=tuple(float(v) for v in w[8:]), samples=int(count), runs=int(acc[0]),
-                       lines=tuple(float(v) for v in acc[1:-1]), recency_ref=float(acc[-1]))
+                       recent=tuple(w[8:].tolist()), samples=int(count), runs=int(acc[0]),
+                       lines=tuple(acc[1:-1].tolist()), recency_ref=float(acc[-1]))
 
 
 def plateau_friction(state: StrokeState, usage_s: float, memory: int = 0) -> tuple[float, float] | None:

@@ -213,8 +213,8 @@ class FilterState:
 
     @classmethod
     def from_dict(cls, d: dict) -> "FilterState":
-        mean = np.asarray(d["mean"], dtype=np.float64).reshape(N_STATE).copy()
-        cov = np.asarray(d["cov"], dtype=np.float64).reshape(N_STATE, N_STATE).copy()
+        mean = _owned(np.array(d["mean"], dtype=np.float64), (N_STATE,))
+        cov = _owned(np.array(d["cov"], dtype=np.float64), (N_STATE, N_STATE))
         log_rho = float(d["log_wear_noise"])
         if d.get("wear_state") != "log":
             # a state saved when the filter estimated w_b itself: same rate and relative spread
@@ -224,6 +224,11 @@ class FilterState:
             cov[:, I_WEAR] /= w
         return cls(mean=mean, cov=cov, log_wear_noise=log_rho, converged=bool(d["converged"]),
                    repairs=int(d.get("repairs", 0)))
+
+
+def _owned(a: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """``a`` (a new array) in ``shape``: itself when it has it, else a reshaped copy."""
+    return a if a.shape == shape else a.reshape(shape).copy()
 
 
 # -- compiled kernels ----------------------------------------------------------------------------

@@ -22,6 +22,7 @@ from prognostics.quantile_interpolation import Z05, Z95
 PRIOR_CORRELATION_S = 20.0
 # probabilities at evenly spaced normal scores: dense in the tails, where RUL percentiles look
 _PPF_GRID = special.ndtr(np.linspace(-4.5, 4.5, 19))
+_PPF_NORMAL_SCORES = special.ndtri(_PPF_GRID)  # the standard normal's quantiles there (ShareEstimate)
 
 
 @dataclass(frozen=True, slots=True)
@@ -43,7 +44,13 @@ class UsageState:
 
     @classmethod
     def from_dict(cls, d: dict) -> "UsageState":
+        if d.keys() == _USAGE_FIELDS:  # every field, as to_dict writes them: no per-key dispatch
+            return cls(float(d["usage_s"]), float(d["moving_s"]), float(d["block_usage_s"]),
+                       float(d["block_moving_s"]), int(d["blocks"]), float(d["block_mean"]), float(d["block_m2"]))
         return cls(**{k: (int(v) if k == "blocks" else float(v)) for k, v in d.items()})
+
+
+_USAGE_FIELDS = frozenset(UsageState.__slots__)
 
 
 @dataclass(frozen=True, slots=True)
@@ -176,7 +183,13 @@ class GrowthState:
 
     @classmethod
     def from_dict(cls, d: dict) -> "GrowthState":
+        if d.keys() == _GROWTH_FIELDS:  # every field, as to_dict writes them: no per-key dispatch
+            return cls(*[kind(d[name]) for name, kind in _GROWTH_KINDS])
         return cls(**{k: (int(v) if k in ("blocks", "fit_n") else float(v)) for k, v in d.items()})
+
+
+_GROWTH_FIELDS = frozenset(GrowthState.__slots__)
+_GROWTH_KINDS = tuple((name, int if name in ("blocks", "fit_n") else float) for name in GrowthState.__slots__)
 
 
 @njit(cache=True)
@@ -308,7 +321,7 @@ class ShareEstimate:
 
     def quantile_grid(self) -> tuple[np.ndarray, np.ndarray]:
         """(probabilities, quantiles) at 19 points, to interpolate for many draws at once."""
-        return _PPF_GRID, np.exp(self.mu + self.sigma * special.ndtri(_PPF_GRID))
+        return _PPF_GRID, np.exp(self.mu + self.sigma * _PPF_NORMAL_SCORES)
 
 
 def growth_share(state: GrowthState, fraction: FractionEstimate, friction_log_std: float) -> ShareEstimate:
