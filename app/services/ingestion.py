@@ -256,12 +256,18 @@ def _valve_state_rows(valves: dict[str, _Valve], now: datetime) -> list[list[dic
     """The valves' new state, in groups of rows with the same columns (one UPDATE each): those
     with an estimate, and those whose every sample so far was a loop fault."""
     with_estimate, without = [], []
+    # one datetime per stale limit, shared by the rows (its conversion for the driver is then
+    # made once per statement, not once per valve)
+    stale_at: dict[float, datetime] = {}
     for vid, v in valves.items():
         if not v.new:
             continue
+        limit_s = v.rules.stale_after_s
+        if limit_s not in stale_at:
+            stale_at[limit_s] = now + timedelta(seconds=limit_s)
         row = {"valve_id": vid, "last_t": v.last_t, "batches": v.row.batches + len(v.new), "updated_at": now,
                "ne107": v.ne107.as_dict(), "ne107_rank": v.ne107.rank, "received_at": now,
-               "ne107_stale_at": now + timedelta(seconds=v.rules.stale_after_s), "travel": v.travel.as_dict(),
+               "ne107_stale_at": stale_at[limit_s], "travel": v.travel.as_dict(),
                "alarm_conditions": v.alarm_conditions, "stale_alarmed": False}
         if v.estimate is None or v.prognosis is None:
             without.append(row)
