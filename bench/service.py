@@ -192,6 +192,10 @@ def run(database_url: str | None = None, *, fleet_valves: int = 10_000, note: Ca
             # every valve gets a first batch (also gives all 10,000 a prognosis for the GETs)
             groups = [ids[i:i + per_req] for i in range(1, len(ids), per_req)]
             fleet_bodies = iter([fleet_request(g) for g in groups])
+            # encoding them can take longer than the server's keep-alive timeout on a busy host
+            # (the next POST then fails with a broken pipe): a fresh connection for the timed part
+            logger.close()
+            logger = Logger(base)
 
             def fleet() -> int:
                 logger.post(f"{API}/telemetry", next(fleet_bodies))
