@@ -72,6 +72,7 @@ def _score(trace: PredictionTrace, rul_true: np.ndarray, eol_true: float) -> dic
         "converged_flag_fraction": flagged_at / eol_true,
         "in_alpha": float(np.mean(ok[mask])),
         "coverage90": metrics.interval_coverage(trace.rul_p05[mask], trace.rul_p95[mask], rul_true[mask]),
+        "early_miss90": metrics.early_miss(trace.rul_p05[mask], rul_true[mask]),
         "rel_width90": metrics.relative_width(trace.rul_p05[mask], trace.rul_p95[mask], rul_true[mask]),
         "convergence_s": conv,
         "mean_relative_accuracy": float(np.mean(metrics.relative_accuracy(trace.rul_mean[mask], rul_true[mask]))),
@@ -177,7 +178,7 @@ def evaluate(params: ValveParams | None = None, tuning: FilterTuning | None = No
 
 
 # figures summarised over a family: (key, which end is the worst)
-FAMILY_FIGURES = (("in_alpha", "min"), ("coverage90", "extreme"), ("rel_width90", "max"),
+FAMILY_FIGURES = (("in_alpha", "min"), ("coverage90", "extreme"), ("early_miss90", "max"), ("rel_width90", "max"),
                   ("steadiness90", "max"), ("convergence_fraction", "max"), ("converged_in_alpha", "min"),
                   ("error_median", "size"), ("abs_error90", "max"))
 
@@ -196,10 +197,10 @@ class FamilyEvaluation:
         for vt, r in zip(self.types, self.results):
             m = r.metrics
             rows.append({**vt.describe(), **{k: m[k] for k in
-                        ("in_alpha", "coverage90", "rel_width90", "steadiness90", "convergence_fraction",
-                         "converged_in_alpha", "converged_flag_fraction", "error_median", "abs_error90", "eol_true_s",
+                        ("in_alpha", "coverage90", "early_miss90", "rel_width90", "steadiness90",
+                         "convergence_fraction", "converged_in_alpha", "converged_flag_fraction", "error_median", "abs_error90", "eol_true_s",
                          "true_moving_fraction", "estimated_moving_fraction", "realtime_factor")},
-                         "paper": {k: m["paper"][k] for k in ("in_alpha", "coverage90", "rel_width90",
+                         "paper": {k: m["paper"][k] for k in ("in_alpha", "coverage90", "early_miss90", "rel_width90",
                                                                "steadiness90", "convergence_fraction",
                                                                "error_median", "abs_error90")}})
         return {"seed": self.seed, "types": rows, "worst": _aggregate(rows, worst=True),

@@ -49,6 +49,13 @@ def interval_coverage(lo: np.ndarray, hi: np.ndarray, truth: np.ndarray) -> floa
     return float(np.mean((np.asarray(lo) <= truth) & (truth <= np.asarray(hi))))
 
 
+def early_miss(lo: np.ndarray, truth: np.ndarray) -> float:
+    """Fraction of predictions whose true RUL lies below the interval's lower end: the valve
+    reached end of life before the interval said it could, the miss a maintenance plan built on
+    the interval does not survive (a calibrated 90% interval has 5% of them)."""
+    return float(np.mean(np.asarray(truth) < np.asarray(lo)))
+
+
 def relative_width(lo: np.ndarray, hi: np.ndarray, truth: np.ndarray) -> float:
     """Median of (hi - lo) / truth."""
     return float(np.median((np.asarray(hi) - np.asarray(lo)) / np.asarray(truth)))

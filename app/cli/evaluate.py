@@ -43,7 +43,7 @@ def family_table(summary: dict, seed: int) -> Table:
     """The family evaluation as a table that fits the console's width: cells wrap in narrow
     terminals instead of running past the edge."""
     table = Table(title=f"valve family {seed} (alpha = 0.25, window 25-90% of EOL; paper's eq. 26 in brackets)")
-    for col in ("type", "wear", "f_m", "dt s", "rad/s", "EOL h", "in_alpha", "cover90", "width",
+    for col in ("type", "wear", "f_m", "dt s", "rad/s", "EOL h", "in_alpha", "cover90", "< p05", "width",
                 "steady90", "bias", "|err| p90", "conv.", "conv. in_alpha"):
         table.add_column(col, justify="right", overflow="fold")
     for r in summary["types"]:
@@ -51,7 +51,8 @@ def family_table(summary: dict, seed: int) -> Table:
         table.add_row(r["name"], r["wear_mode"], f"{r['moving_fraction']:.2f}", f"{r['sample_period_s']:g}",
                       f"{r['nominal_speed_rad_s']:.2f}", f"{r['eol_true_s'] / 3600:.2f}",
                       f"{_fmt(r['in_alpha'])} [{_fmt(p['in_alpha'])}]",
-                      f"{_fmt(r['coverage90'])} [{_fmt(p['coverage90'])}]", _fmt(r["rel_width90"]),
+                      f"{_fmt(r['coverage90'])} [{_fmt(p['coverage90'])}]",
+                      f"{_fmt(r['early_miss90'])} [{_fmt(p['early_miss90'])}]", _fmt(r["rel_width90"]),
                       f"{_fmt(r['steadiness90'])} [{_fmt(p['steadiness90'])}]",
                       f"{_fmt(r['error_median'], '+.3f')} [{_fmt(p['error_median'], '+.3f')}]",
                       f"{_fmt(r['abs_error90'])} [{_fmt(p['abs_error90'])}]",
@@ -61,6 +62,7 @@ def family_table(summary: dict, seed: int) -> Table:
         agg = summary[label]
         table.add_row(label, "", "", "", "", "", f"{_fmt(agg.get('in_alpha'))} [{_fmt(agg['paper'].get('in_alpha'))}]",
                       f"{_fmt(agg.get('coverage90'))} [{_fmt(agg['paper'].get('coverage90'))}]",
+                      f"{_fmt(agg.get('early_miss90'))} [{_fmt(agg['paper'].get('early_miss90'))}]",
                       _fmt(agg.get("rel_width90")),
                       f"{_fmt(agg.get('steadiness90'))} [{_fmt(agg['paper'].get('steadiness90'))}]",
                       f"{_fmt(agg.get('error_median'), '+.3f')} [{_fmt(agg['paper'].get('error_median'), '+.3f')}]",
@@ -124,12 +126,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         sys.stdout.write("\n")
     else:
         table = Table(title=f"valve-health evaluation, {args.valve} valve (alpha = 0.25, window 25-90% of EOL)")
-        for col in ("scenario", "in_alpha", "paper in_alpha", "coverage90", "rel_width90", "bias", "|err| p90",
+        for col in ("scenario", "in_alpha", "paper in_alpha", "coverage90", "< p05", "rel_width90", "bias", "|err| p90",
                     "convergence_s", "eol_true_s", "f_m true/est"):
             table.add_column(col, justify="right", overflow="fold")
         for name, m in summary["scenarios"].items():
             table.add_row(name, f"{m['in_alpha']:.3f}", f"{m['paper']['in_alpha']:.3f}", f"{m['coverage90']:.3f}",
-                          f"{m['rel_width90']:.3f}", f"{m['error_median']:+.3f}", f"{m['abs_error90']:.3f}",
+                          f"{m['early_miss90']:.3f}", f"{m['rel_width90']:.3f}", f"{m['error_median']:+.3f}", f"{m['abs_error90']:.3f}",
                           "never" if m["convergence_s"] is None else f"{m['convergence_s']:.0f}",
                           f"{m['eol_true_s']:.0f}",
                           f"{m['true_moving_fraction']:.3f}/{m['estimated_moving_fraction']:.3f}")

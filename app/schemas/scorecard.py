@@ -12,6 +12,9 @@ class Scores(BaseModel):
     in_alpha: float | None = Field(description="share of predictions within +-alpha of the true RUL")
     relative_accuracy: float | None = Field(description="mean of 1 - |true - predicted| / true RUL")
     coverage90: float | None = Field(description="share of p05-p95 intervals containing the true RUL")
+    early_miss90: float | None = Field(description="share of predictions whose valve reached end of life before "
+                                                   "their p05: the miss a plan built on the interval does not "
+                                                   "survive (5% for calibrated intervals)")
 
 
 class ModelScores(Scores):

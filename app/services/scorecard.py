@@ -1,5 +1,6 @@
 """The scorecard: how the predictions made during every ended life compare with its true end
-of life (``prognostics.metrics``: alpha-lambda, relative accuracy, 90% interval coverage),
+of life (``prognostics.metrics``: alpha-lambda, relative accuracy, 90% interval coverage and
+the share of predictions whose valve wore out before their p05),
 per life, per valve, per model and for the fleet.
 
 A prediction at usage time u of a life with true end of life EOL is scored against the true
@@ -35,6 +36,7 @@ class Scores:
     in_alpha: list[bool] = field(default_factory=list)
     accuracy: list[float] = field(default_factory=list)  # finite predictions only
     covered: list[bool] = field(default_factory=list)
+    early: list[bool] = field(default_factory=list)  # the true RUL below the p05
     unbounded: int = 0
     lives: int = 0
 
@@ -42,6 +44,7 @@ class Scores:
         self.in_alpha += other.in_alpha
         self.accuracy += other.accuracy
         self.covered += other.covered
+        self.early += other.early
         self.unbounded += other.unbounded
         self.lives += other.lives
 
@@ -50,7 +53,8 @@ class Scores:
         return {"lives": self.lives, "predictions": n, "unbounded": self.unbounded,
                 "in_alpha": float(np.mean(self.in_alpha)) if n else None,
                 "relative_accuracy": float(np.mean(self.accuracy)) if self.accuracy else None,
-                "coverage90": float(np.mean(self.covered)) if n else None}
+                "coverage90": float(np.mean(self.covered)) if n else None,
+                "early_miss90": float(np.mean(self.early)) if n else None}
 
 
 def score_life(predictions: list[tuple[float, dict[str, Any]]], eol_usage_s: float) -> Scores:
@@ -71,6 +75,7 @@ def score_life(predictions: list[tuple[float, dict[str, Any]]], eol_usage_s: flo
     scores.in_alpha = within_alpha(point, truth, ALPHA).tolist()
     scores.accuracy = relative_accuracy(point[finite], truth[finite]).tolist()
     scores.covered = ((lo <= truth) & (truth <= hi)).tolist()
+    scores.early = (truth < lo).tolist()  # an unbounded p05 too: the valve wore out before it
     scores.unbounded = int((~finite).sum())
     return scores
 

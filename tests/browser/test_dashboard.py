@@ -204,6 +204,8 @@ def test_scorecard_and_lives_on_the_dashboard(page, server, telemetry, screensho
     fleet_row = page.locator("#scorecard tr.fleet td")
     assert fleet_row.nth(3).inner_text() == str(card["fleet"]["predictions"])
     assert fleet_row.nth(4).inner_text() == f"{round(card['fleet']['in_alpha'] * 100)}%"
+    early = page.locator("#scorecard tr.fleet td[data-col=early_miss]").inner_text()
+    assert early == f"{math.floor(card['fleet']['early_miss90'] * 100 + 0.5)}%"  # Math.round's half up
     assert page.locator("#scorecard tr[data-model=m1]").count() == 1
     assert page.locator("tr[data-valve-id=a1] [data-life]").inner_text().strip() == "life 2"
     assert page.locator("tr[data-valve-id=a1]").get_attribute("data-status") == "no_data"

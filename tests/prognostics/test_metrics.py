@@ -29,3 +29,8 @@ def test_coverage_and_width():
     lo, hi, truth = np.array([0.0, 5.0]), np.array([10.0, 6.0]), np.array([5.0, 10.0])
     assert metrics.interval_coverage(lo, hi, truth) == 0.5
     assert metrics.relative_width(lo, hi, truth) == pytest.approx(np.median([2.0, 0.1]))
+
+
+def test_early_miss_counts_only_truths_below_the_lower_end():
+    lo, truth = np.array([1.0, 1.0, 1.0, 1.0]), np.array([0.5, 1.0, 2.0, 0.999])
+    assert metrics.early_miss(lo, truth) == 0.5  # on the lower end is inside

@@ -35,6 +35,7 @@ def test_score_life_counts_the_window_only():
     # 25..90 s: 14 predictions, indices 5..18, of which 7 even (good)
     assert len(s.in_alpha) == 14 and sum(s.in_alpha) == 7
     assert sum(s.covered) == 7
+    assert s.early == [k % 2 == 1 for k in range(5, 19)]  # the 50%-high ones: the truth below their p05
     assert sum(s.accuracy) / 14 == pytest.approx((7 * 0.9 + 7 * 0.5) / 14)
     assert s.unbounded == 0
 
@@ -46,7 +47,15 @@ def test_unbounded_predictions_are_misses_left_out_of_accuracy():
     s = score_life(preds, EOL)
     assert s.in_alpha == [False, False, True]
     assert s.covered == [True, False, True]  # [40, unbounded] contains 50; [unbounded] does not
+    assert s.early == [False, True, False]  # an unbounded p05: the valve wore out before it
     assert s.accuracy == [1.0] and s.unbounded == 2
+
+
+def test_a_valve_outliving_its_interval_is_not_an_early_miss():
+    late = [(float(u), _rul(EOL - u, 0.7, (0.5, 0.9))) for u in (30.0, 50.0)]  # the truth above the p95
+    s = score_life(late, EOL)
+    assert s.covered == [False, False] and s.early == [False, False]
+    assert s.view()["early_miss90"] == 0.0 and s.view()["coverage90"] == 0.0
 
 
 def _designed_life(client, db, valve_id: str, predictions, eol: float, t0: float) -> None:
@@ -81,7 +90,8 @@ def test_scorecard_per_life_valve_model_and_fleet(client, db):
     assert lives[("v1", 1)] | {} == {
         "valve_id": "v1", "life": 1, "model_id": "m1", "site": "north", "eol_usage_s": EOL,
         "eol_source": "failed", "ended_by": "replaced", "lives": 1, "predictions": 14, "unbounded": 0,
-        "in_alpha": 0.5, "relative_accuracy": pytest.approx(0.7), "coverage90": 0.5}
+        "in_alpha": 0.5, "relative_accuracy": pytest.approx(0.7), "coverage90": 0.5,
+        "early_miss90": 0.5}
     assert lives[("v3", 1)]["in_alpha"] == pytest.approx(2 / 14)
     models = {m["model_id"]: m for m in card["models"]}
     assert (models["m1"]["valves"], models["m1"]["lives"], models["m1"]["predictions"]) == (2, 2, 28)
@@ -91,10 +101,12 @@ def test_scorecard_per_life_valve_model_and_fleet(client, db):
     assert card["fleet"]["predictions"] == 42 and card["fleet"]["in_alpha"] == pytest.approx(23 / 42)
     assert card["fleet"]["relative_accuracy"] == pytest.approx((23 * 0.9 + 19 * 0.5) / 42)
     assert math.isclose(card["fleet"]["coverage90"], 23 / 42)
+    assert math.isclose(card["fleet"]["early_miss90"], 19 / 42)
 
 
 def test_empty_scorecard(client):
     card = client.get(f"{API}/scorecard").json()
     assert card["fleet"] == {"lives": 0, "predictions": 0, "unbounded": 0, "in_alpha": None,
-                             "relative_accuracy": None, "coverage90": None}
+                             "relative_accuracy": None, "coverage90": None,
+                             "early_miss90": None}
     assert card["lives"] == card["valves"] == card["models"] == []

@@ -24,15 +24,17 @@ def test_family_table_fits_a_narrow_terminal():
 
     from app.cli.evaluate import family_table
 
-    scores = {"in_alpha": 0.96, "coverage90": 0.28, "steadiness90": 0.032, "error_median": -0.012, "abs_error90": 0.05}
+    scores = {"in_alpha": 0.96, "coverage90": 0.28, "early_miss90": 0.125, "steadiness90": 0.032, "error_median": -0.012,
+              "abs_error90": 0.05}
     row = {"name": "type202-01", "wear_mode": "combined", "moving_fraction": 0.59, "sample_period_s": 0.1,
            "nominal_speed_rad_s": 1.11, "eol_true_s": 6948.0, **scores, "rel_width90": 0.23,
            "convergence_fraction": None, "converged_in_alpha": 0.965, "paper": scores}
     summary = {"types": [row], "worst": {**row, "paper": scores}, "median": {**row, "paper": scores}}
-    for width in (80, 170):
+    for width in (80, 190):
         console = Console(width=width, record=True)
         console.print(family_table(summary, 202))
         text = console.export_text()
         assert max(len(line) for line in text.splitlines()) <= width
-        if width >= 170:  # wide enough that no cell wraps
+        if width >= 190:  # wide enough that no cell wraps
             assert "type202-0" in text and "0.960" in text and "[0.280]" in text and "never" in text
+            assert "0.125 [0.125]" in text
