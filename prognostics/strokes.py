@@ -105,10 +105,10 @@ class StrokeState:
             return cls()
         if d.keys() == _FIELDS:  # every field, as to_dict writes them: no per-key dispatch
             return cls(*[_stored_float(d[name]) if kind is None else kind(d[name]) for name, kind in _KINDS])
-        out = {k: (math.nan if v is None else float(v)) for k, v in d.items() if k not in _TUPLES}
+        out = {k: _stored_float(v) for k, v in d.items() if k not in _TUPLES}
         for name, kind in _NOT_FLOAT:
             out[name] = kind(d[name])
-        return cls(**out, recent=tuple(map(float, d["recent"])), lines=tuple(map(float, d["lines"])))
+        return cls(**out, **{name: _float_tuple(d[name]) for name in _TUPLES})
 
 
 _NOT_FLOAT = (("open", bool), ("runs", int), ("samples", int), ("fit_n", int))
