@@ -178,9 +178,15 @@ def evaluate(params: ValveParams | None = None, tuning: FilterTuning | None = No
 
 
 # figures summarised over a family: (key, which end is the worst)
-FAMILY_FIGURES = (("in_alpha", "min"), ("coverage90", "extreme"), ("early_miss90", "max"), ("rel_width90", "max"),
-                  ("steadiness90", "max"), ("convergence_fraction", "max"), ("converged_in_alpha", "min"),
-                  ("error_median", "size"), ("abs_error90", "max"))
+FAMILY_FIGURES = (("in_alpha", "min"), ("coverage90", "extreme"), ("early_miss90", "max"),
+                  ("rel_width90", "max"), ("steadiness90", "max"), ("convergence_fraction", "max"),
+                  ("converged_in_alpha", "min"), ("error_median", "size"), ("abs_error90", "max"))
+# a type's row: the figures, when the converged flag came up, and what the figures are measured on
+_TYPE_KEYS = ("in_alpha", "coverage90", "early_miss90", "rel_width90", "steadiness90", "convergence_fraction",
+              "converged_in_alpha", "converged_flag_fraction", "error_median", "abs_error90", "eol_true_s",
+              "true_moving_fraction", "estimated_moving_fraction", "realtime_factor")
+# the paper's eq. 26 has no converged flag of its own
+_PAPER_KEYS = tuple(k for k, _ in FAMILY_FIGURES if k != "converged_in_alpha")
 
 
 @dataclass(frozen=True, slots=True)
@@ -196,13 +202,8 @@ class FamilyEvaluation:
         rows = []
         for vt, r in zip(self.types, self.results):
             m = r.metrics
-            rows.append({**vt.describe(), **{k: m[k] for k in
-                        ("in_alpha", "coverage90", "early_miss90", "rel_width90", "steadiness90",
-                         "convergence_fraction", "converged_in_alpha", "converged_flag_fraction", "error_median", "abs_error90", "eol_true_s",
-                         "true_moving_fraction", "estimated_moving_fraction", "realtime_factor")},
-                         "paper": {k: m["paper"][k] for k in ("in_alpha", "coverage90", "early_miss90", "rel_width90",
-                                                               "steadiness90", "convergence_fraction",
-                                                               "error_median", "abs_error90")}})
+            rows.append({**vt.describe(), **{k: m[k] for k in _TYPE_KEYS},
+                         "paper": {k: m["paper"][k] for k in _PAPER_KEYS}})
         return {"seed": self.seed, "types": rows, "worst": _aggregate(rows, worst=True),
                 "median": _aggregate(rows, worst=False)}
 

@@ -131,7 +131,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             table.add_column(col, justify="right", overflow="fold")
         for name, m in summary["scenarios"].items():
             table.add_row(name, f"{m['in_alpha']:.3f}", f"{m['paper']['in_alpha']:.3f}", f"{m['coverage90']:.3f}",
-                          f"{m['early_miss90']:.3f}", f"{m['rel_width90']:.3f}", f"{m['error_median']:+.3f}", f"{m['abs_error90']:.3f}",
+                          f"{m['early_miss90']:.3f}", f"{m['rel_width90']:.3f}", f"{m['error_median']:+.3f}",
+                          f"{m['abs_error90']:.3f}",
                           "never" if m["convergence_s"] is None else f"{m['convergence_s']:.0f}",
                           f"{m['eol_true_s']:.0f}",
                           f"{m['true_moving_fraction']:.3f}/{m['estimated_moving_fraction']:.3f}")

@@ -77,6 +77,7 @@ def test_evaluate_cli_family_json(tmp_path):
     doc = json.loads(out.stdout)
     assert doc["seed"] == 707 and len(doc["types"]) == 1
     row = doc["types"][0]
-    for key in ("in_alpha", "coverage90", "early_miss90", "rel_width90", "steadiness90", "convergence_fraction", "paper"):
+    for key in ("in_alpha", "coverage90", "early_miss90", "rel_width90", "steadiness90", "convergence_fraction",
+                "paper"):
         assert key in row
     assert doc["worst"]["in_alpha"] == row["in_alpha"] == doc["median"]["in_alpha"]

@@ -24,8 +24,8 @@ def test_family_table_fits_a_narrow_terminal():
 
     from app.cli.evaluate import family_table
 
-    scores = {"in_alpha": 0.96, "coverage90": 0.28, "early_miss90": 0.125, "steadiness90": 0.032, "error_median": -0.012,
-              "abs_error90": 0.05}
+    scores = {"in_alpha": 0.96, "coverage90": 0.28, "early_miss90": 0.125, "steadiness90": 0.032,
+              "error_median": -0.012, "abs_error90": 0.05}
     row = {"name": "type202-01", "wear_mode": "combined", "moving_fraction": 0.59, "sample_period_s": 0.1,
            "nominal_speed_rad_s": 1.11, "eol_true_s": 6948.0, **scores, "rel_width90": 0.23,
            "convergence_fraction": None, "converged_in_alpha": 0.965, "paper": scores}

@@ -219,7 +219,8 @@ function scoreRow(name, s, valvesCell, className = null) {
   return el("tr", { class: className, dataset: { model: name } },
     el("td", {}, name), el("td", { class: "num" }, valvesCell), el("td", { class: "num" }, String(s.lives)),
     el("td", { class: "num" }, String(s.predictions)), el("td", { class: "num", dataset: { col: "in_alpha" } }, pct(s.in_alpha)),
-    el("td", { class: "num" }, num(s.relative_accuracy, 2)), el("td", { class: "num", dataset: { col: "coverage" } }, pct(s.coverage90)),
+    el("td", { class: "num" }, num(s.relative_accuracy, 2)),
+    el("td", { class: "num", dataset: { col: "coverage" } }, pct(s.coverage90)),
     el("td", { class: "num", dataset: { col: "early_miss" } }, pct(s.early_miss90)));
 }
 
