@@ -13,6 +13,7 @@ from app import log_redaction
 from app.api import errors, openapi
 from app.api.auth import FailedKeyLimiter
 from app.api.blocking import IngestAdmission, make_executor, make_prognostics_executor, make_read_executor
+from app.api.ingest_fast_path import IngestFastPath
 from app.api.request_guard import RequestGuard
 from app.api.routes import alarms, dashboard_data, health, maintenance, metrics, models, scorecard, telemetry, valves, ws
 from app.api.routes import webhooks as webhook_routes
@@ -87,6 +88,8 @@ def create_app(settings: Settings | None = None, *, start_worker: bool = False,
     app.state.settings = settings
     app.state.failed_keys = FailedKeyLimiter(settings.auth_failures_per_minute)
     app.state.ingest_admission = IngestAdmission(settings.max_queued_ingest_bytes)
+    # innermost of the three: telemetry POSTs pass the guard and the observer like any request
+    app.add_middleware(IngestFastPath, fastapi_app=app)
     app.add_middleware(RequestGuard, settings=settings, limiter=app.state.failed_keys)
     # outermost: request ids, latency and (JSON logs) the access line of every answer
     app.add_middleware(RequestObserver, on_finish=logs.access_line if settings.log_format == "json" else None)

@@ -89,9 +89,8 @@ async def _ingest(request: Request, work: Work) -> JSONBytes:
         raise
 
 
-@router.post("/valves/{valve_id}/telemetry", response_model=TelemetryOut,
-             openapi_extra={**_body_doc(TelemetryIn), **_SECURITY}, responses=_RESPONSES)
-async def post_valve_telemetry(valve_id: ValveId, request: Request) -> JSONBytes:
+async def valve_telemetry(valve_id: str, request: Request) -> JSONBytes:
+    """One valve's batch (``valve_id`` already matched against the path pattern)."""
     def work(body: bytes, limits: TelemetryLimits, db: Database, executor: Executor, tally: IngestTally) -> dict:
         batch = parse_valve_batch(body, valve_id, limits)
         tally.parsed([batch])
@@ -103,9 +102,7 @@ async def post_valve_telemetry(valve_id: ValveId, request: Request) -> JSONBytes
     return await _ingest(request, work)
 
 
-@router.post("/telemetry", response_model=FleetTelemetryOut,
-             openapi_extra={**_body_doc(FleetTelemetryIn), **_SECURITY}, responses=_RESPONSES)
-async def post_fleet_telemetry(request: Request) -> JSONBytes:
+async def fleet_telemetry(request: Request) -> JSONBytes:
     """All batches are validated and applied in one transaction: one bad batch rejects the request."""
     def work(body: bytes, limits: TelemetryLimits, db: Database, executor: Executor, tally: IngestTally) -> dict:
         batches = parse_fleet_batches(body, limits)
@@ -116,3 +113,19 @@ async def post_fleet_telemetry(request: Request) -> JSONBytes:
                 "duplicates": sum(1 for r in results if r["duplicate"]), "results": results}
 
     return await _ingest(request, work)
+
+
+# The two routes below are what the OpenAPI document shows and what a request reaches when the
+# ingest fast path (app/api/ingest_fast_path.py) passes it on; that layer runs the same two
+# functions above for every other telemetry POST.
+@router.post("/valves/{valve_id}/telemetry", response_model=TelemetryOut,
+             openapi_extra={**_body_doc(TelemetryIn), **_SECURITY}, responses=_RESPONSES)
+async def post_valve_telemetry(valve_id: ValveId, request: Request) -> JSONBytes:
+    return await valve_telemetry(valve_id, request)
+
+
+@router.post("/telemetry", response_model=FleetTelemetryOut,
+             openapi_extra={**_body_doc(FleetTelemetryIn), **_SECURITY}, responses=_RESPONSES)
+async def post_fleet_telemetry(request: Request) -> JSONBytes:
+    """All batches are validated and applied in one transaction: one bad batch rejects the request."""
+    return await fleet_telemetry(request)
