@@ -18,7 +18,6 @@ from typing import Any
 import numpy as np
 from prognostics import (
     FilterTuning, PrognosticsError, SurrogateFit, ValveEstimate, ValveParams, ingest, ingest_and_predict_many,
-    initial_estimate,
 )
 from sqlalchemy.orm import Session
 
@@ -192,7 +191,7 @@ def _filter_and_predict(valves: dict[str, _Valve], executor: Executor | None) ->
     different valves run side by side on the executor's threads. A batch whose every sample is
     a loop fault leaves the estimate as it was; each batch is then classified (NE 107)."""
     chains = [v for v in valves.values() if v.new]
-    current = {id(v): v.estimate or initial_estimate(v.params, v.tuning) for v in chains}
+    current = {id(v): v.estimate or model_objects.first_estimate(v.params, v.tuning) for v in chains}
     for k in range(max((len(v.new) for v in chains), default=0)):
         round_valves = [v for v in chains if len(v.new) > k]
         arrays = {id(v): _filter_samples(v.new[k]) for v in round_valves}

@@ -8,7 +8,7 @@ from functools import lru_cache
 from typing import Any
 
 import orjson
-from prognostics import FilterTuning, SurrogateFit, ValveParams
+from prognostics import FilterTuning, SurrogateFit, ValveEstimate, ValveParams, initial_estimate
 
 
 @lru_cache(maxsize=4096)
@@ -23,6 +23,15 @@ def physics(model_id: str, version: int, params: dict[str, Any],
     # the JSON is part of the key so a row edited outside the service cannot serve stale objects
     return _params(model_id, version, orjson.dumps(params, option=orjson.OPT_SORT_KEYS),
                    orjson.dumps(tuning, option=orjson.OPT_SORT_KEYS))
+
+
+@lru_cache(maxsize=4096)
+def first_estimate(params: ValveParams, tuning: FilterTuning) -> ValveEstimate:
+    """``initial_estimate(params, tuning)``, built once per model version instead of for every
+    valve's first batch (~20 us each, 200 of them in a fleet request of new valves). Estimates
+    are values: nothing changes one in place (the filter works on copies of its arrays), so
+    the valves of a model can start from the same one."""
+    return initial_estimate(params, tuning)
 
 
 FIT_CACHE_SIZE = 1024  # surrogate fits kept, least recently used dropped first

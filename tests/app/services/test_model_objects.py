@@ -51,3 +51,12 @@ def test_physics_objects_follow_the_stored_json():
     assert params == ValveParams()
     edited, _ = model_objects.physics("m1", 1, {**ValveParams().as_dict(), "friction": 1.5}, {})
     assert edited.friction == 1.5  # same version, edited row: not the cached object
+
+
+def test_the_first_estimate_is_the_library_s_and_built_once():
+    from prognostics import FilterTuning, initial_estimate
+
+    params, tuning = ValveParams(), FilterTuning().resolve(ValveParams())
+    first = model_objects.first_estimate(params, tuning)
+    assert first.to_dict() == initial_estimate(params, tuning).to_dict()
+    assert model_objects.first_estimate(ValveParams(), FilterTuning().resolve(ValveParams())) is first
