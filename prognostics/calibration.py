@@ -73,6 +73,12 @@ class ForecastRecord:
         c2 = (PRIOR_WEIGHT + stretches * sum(ratios) / len(ratios)) / (PRIOR_WEIGHT + stretches)
         return min(max(math.sqrt(c2), MIN_FACTOR), MAX_FACTOR)
 
+    def relative_spread(self) -> float | None:
+        """The latest forecast's spread (as modelled, before the factor) over its remaining life."""
+        if self.latest is None or not self.latest[1] > self.latest[0]:
+            return None
+        return self.latest[2] / (self.latest[1] - self.latest[0])
+
     def add(self, usage_s: float, eol_s: float, spread_s: float) -> "ForecastRecord":
         """The record with a forecast made at ``usage_s`` (EOL median ``eol_s``, standard
         deviation ``spread_s`` before the factor) as the latest one; it joins the history when
@@ -105,3 +111,116 @@ class ForecastRecord:
 def forecast_spread_s(p05_s: float, p95_s: float) -> float:
     """A forecast's standard deviation from its 90% interval (as a normal's)."""
     return (p95_s - p05_s) / (2.0 * Z90)
+
+
+# the growth check compares the friction's growth since this share of the latest usage time
+CHECK_FROM = 0.5
+# fewest points (kept ones in that stretch and the latest) it takes a line through
+MIN_CHECK_POINTS = 5
+
+
+@dataclass(frozen=True, slots=True)
+class GrowthCheck:
+    """ln(observed / predicted) growth of the friction over the recent record, and its variance."""
+
+    log_ratio: float
+    log_ratio_var: float
+
+
+@dataclass(frozen=True, slots=True)
+class GrowthRecord:
+    """The lumped friction the full-voltage runs measured at past tracking prognoses against
+    the growth those prognoses predicted for it.
+
+    Revisions of the EOL (``ForecastRecord``) cannot see an error every forecast shares, and
+    the largest of those is the wear rate ahead: a valve whose resistance wears leads the
+    filter's w_b 2-5% high, and the growth share measured against the filter's own friction
+    does not take it back. The friction's growth can: each tracking prognosis predicts how
+    fast ln b grows now (the growth share times the rate times omega_ss^2), and the runs
+    measure how far it did grow. Each point holds the usage time, ln b from the runs and its
+    variance, and the predicted growth integrated over usage up to it (trapezoids between
+    consecutive prognoses); the line of ln b against that integral over the latest half of
+    the record has slope 1 where the predictions were right. The rates are stored as they
+    were predicted, before this check acted on them, so it does not feed on itself.
+    Thinned as ``ForecastRecord``: at most ``MAX_RECORDS`` kept points, evenly spaced in usage
+    time."""
+
+    usage_s: tuple[float, ...] = ()
+    log_friction: tuple[float, ...] = ()
+    log_friction_var: tuple[float, ...] = ()
+    predicted: tuple[float, ...] = ()  # cumulative predicted growth of ln b
+    # usage, ln b, its variance, cumulative predicted growth, predicted growth rate (1/s)
+    latest: tuple[float, float, float, float, float] | None = None
+    spacing_s: float = FIRST_SPACING_S
+
+    def add(self, usage_s: float, log_friction: float, log_friction_var: float, rate_per_s: float) -> "GrowthRecord":
+        """The record with a prognosis at ``usage_s`` as the latest point: the runs' ln b and its
+        variance there, and the growth rate of ln b the prognosis predicted (per usage second)."""
+        if self.latest is None:
+            grown = 0.0
+        else:
+            u0, _, _, p0, r0 = self.latest
+            grown = p0 + 0.5 * (r0 + rate_per_s) * max(usage_s - u0, 0.0)
+        latest = (float(usage_s), float(log_friction), float(log_friction_var), float(grown), float(rate_per_s))
+        if self.usage_s and usage_s - self.usage_s[-1] < self.spacing_s:
+            return GrowthRecord(self.usage_s, self.log_friction, self.log_friction_var, self.predicted, latest,
+                                self.spacing_s)
+        us, ls = self.usage_s + (latest[0],), self.log_friction + (latest[1],)
+        vs, ps = self.log_friction_var + (latest[2],), self.predicted + (latest[3],)
+        spacing = self.spacing_s
+        if len(us) > MAX_RECORDS:
+            us, ls, vs, ps, spacing = us[::2], ls[::2], vs[::2], ps[::2], 2.0 * spacing
+        return GrowthRecord(us, ls, vs, ps, latest, spacing)
+
+    def check(self) -> GrowthCheck | None:
+        """How the friction grew against the predictions over the latest ``CHECK_FROM`` of the
+        record: ln of the least-squares slope of ln b on the predicted growth, and its variance
+        from the points' scatter about the line, no smaller than the runs' own error at the two
+        ends allows (None with fewer than ``MIN_CHECK_POINTS`` points, or where ln b did not
+        rise along the predicted growth)."""
+        if self.latest is None:
+            return None
+        u, lnb, lnb_var, grown, _ = self.latest
+        first = next((i for i, uk in enumerate(self.usage_s) if uk >= CHECK_FROM * u), len(self.usage_s))
+        last = len(self.usage_s) - (1 if self.usage_s and self.usage_s[-1] >= u else 0)  # the latest, once
+        xs = self.predicted[first:last] + (grown,)
+        ys = self.log_friction[first:last] + (lnb,)
+        n = len(xs)
+        if n < MIN_CHECK_POINTS or not xs[-1] > xs[0]:
+            return None
+        mx, my = sum(xs) / n, sum(ys) / n
+        sxx = sum((x - mx) ** 2 for x in xs)
+        slope = sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sxx
+        if not slope > 0.0:
+            return None
+        scatter = sum((y - my - slope * (x - mx)) ** 2 for x, y in zip(xs, ys)) / (n - 2)
+        ends = (self.log_friction_var[first] if first < last else lnb_var) + lnb_var
+        var = max(scatter / sxx, ends / (xs[-1] - xs[0]) ** 2)
+        return GrowthCheck(log_ratio=math.log(slope), log_ratio_var=var / (slope * slope))
+
+    def to_dict(self) -> dict:
+        return {"usage_s": list(self.usage_s), "log_friction": list(self.log_friction),
+                "log_friction_var": list(self.log_friction_var), "predicted": list(self.predicted),
+                "latest": None if self.latest is None else list(self.latest), "spacing_s": self.spacing_s}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "GrowthRecord":
+        latest = d["latest"]
+        return cls(usage_s=tuple(map(float, d["usage_s"])), log_friction=tuple(map(float, d["log_friction"])),
+                   log_friction_var=tuple(map(float, d["log_friction_var"])),
+                   predicted=tuple(map(float, d["predicted"])),
+                   latest=None if latest is None else tuple(float(v) for v in latest),
+                   spacing_s=float(d["spacing_s"]))
+
+
+def checked_factor(factor: float, check: GrowthCheck | None, relative_spread: float | None,
+                   interval_scale: float) -> float:
+    """The calibration ``factor`` widened so that the 90% interval also holds the offset the
+    growth check found: the check's |ln ratio| beyond its own noise is a relative error of the
+    wear rate ahead, so of the RUL, that every forecast shares; it joins the modelled spread
+    (``relative_spread`` of the remaining life, before the factor, times ``interval_scale``) in
+    quadrature as a 90% half-width. Bounded by ``MAX_FACTOR``."""
+    if check is None or relative_spread is None or not relative_spread > 0.0:
+        return factor
+    offset = math.sqrt(max(check.log_ratio**2 - check.log_ratio_var, 0.0))
+    return min(math.hypot(factor, offset / (Z90 * interval_scale * relative_spread)), MAX_FACTOR)

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from prognostics.calibration import ForecastRecord, forecast_spread_s
+from prognostics.calibration import ForecastRecord, GrowthRecord, checked_factor, forecast_spread_s
 from prognostics.errors import TelemetryError
 from prognostics.rul import RulDistribution, Summary, WearTrend, rul_distribution, stroke_time_s
 from prognostics.strokes import StrokeState, friction_correction, update_strokes
@@ -47,6 +47,9 @@ class ValveEstimate:
     strokes: StrokeState = field(default_factory=StrokeState)
     # past tracking forecasts: how far they were revised calibrates the intervals (prognostics.calibration)
     forecasts: ForecastRecord = field(default_factory=ForecastRecord)
+    # the friction the runs measured against the growth past tracking prognoses predicted
+    # (prognostics.calibration)
+    growth_record: GrowthRecord = field(default_factory=GrowthRecord)
     last_t: float | None = None
     last_command_ma: float | None = None
     samples: int = 0
@@ -60,7 +63,8 @@ class ValveEstimate:
     def to_dict(self) -> dict:
         return {"filter": self.filter.to_dict(), "usage": self.usage.to_dict(),
                 "growth": self.growth.to_dict(), "trend": self.trend.to_dict(), "strokes": self.strokes.to_dict(),
-                "forecasts": self.forecasts.to_dict(), "last_t": self.last_t,
+                "forecasts": self.forecasts.to_dict(), "growth_record": self.growth_record.to_dict(),
+                "last_t": self.last_t,
                 "last_command_ma": self.last_command_ma, "samples": self.samples,
                 "converged_usage_s": self.converged_usage_s, "reacquisitions": self.reacquisitions}
 
@@ -70,9 +74,10 @@ class ValveEstimate:
         growth = GrowthState.from_dict(d["growth"]) if "growth" in d else GrowthState()
         strokes = StrokeState.from_dict(d["strokes"]) if "strokes" in d else StrokeState()
         forecasts = ForecastRecord.from_dict(d["forecasts"]) if "forecasts" in d else ForecastRecord()
+        growth_record = GrowthRecord.from_dict(d["growth_record"]) if "growth_record" in d else GrowthRecord()
         return cls(filter=FilterState.from_dict(d["filter"]), usage=UsageState.from_dict(d["usage"]), growth=growth,
                    trend=WearTrend.from_dict(d["trend"]), strokes=strokes, forecasts=forecasts,
-                   last_t=None if d["last_t"] is None else float(d["last_t"]),
+                   growth_record=growth_record, last_t=None if d["last_t"] is None else float(d["last_t"]),
                    last_command_ma=None if d["last_command_ma"] is None else float(d["last_command_ma"]),
                    samples=int(d["samples"]),
                    converged_usage_s=None if d["converged_usage_s"] is None else float(d["converged_usage_s"]),
@@ -207,7 +212,7 @@ def _finish(work: _Work) -> IngestResult:
         filter=FilterState(mean=work.x, cov=work.p, log_wear_noise=float(log_rho), converged=bool(converged),
                            repairs=fs.repairs + int(repairs)),
         usage=usage, growth=growth, trend=trend, strokes=strokes, forecasts=estimate.forecasts,
-        last_t=float(work.t[-1]), last_command_ma=float(work.u[-1]),
+        growth_record=estimate.growth_record, last_t=float(work.t[-1]), last_command_ma=float(work.u[-1]),
         samples=estimate.samples + n, converged_usage_s=converged_usage_s,
         reacquisitions=estimate.reacquisitions + int(reacq))
     return IngestResult(estimate=new, omega_rad_s=omega, friction=b, wear_rate=w, friction_var=pbb,
@@ -309,6 +314,13 @@ class Prognosis:
     trend_slope: float
     # what this valve's forecast record scaled a tracking prognosis's spreads by (1 otherwise)
     interval_factor: float = 1.0
+    # what the growth record keeps of this prognosis (``prognostics.calibration.GrowthRecord``):
+    # ln b_l from the full-voltage runs, its variance, and the growth rate of ln b predicted now
+    # (1/s of usage); None unless tracking from the runs' friction
+    growth_check_point: tuple[float, float, float] | None = None
+    # ln(observed / predicted growth of the friction) over the latest half of the record, which
+    # widened interval_factor where it exceeds its noise (None before there is a check)
+    growth_log_ratio: float | None = None
 
 
 def _friction_log_std(fs: FilterState) -> float:
@@ -434,15 +446,26 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
         _set_variance(cov_bw, 0, cov_bw[0, 0] + correction.log_ratio_var * mean_bw[0] ** 2)
     profile = None
     interval_factor = 1.0
+    check_point: tuple[float, float, float] | None = None
+    growth_log_ratio: float | None = None
     if use_trend and use_trend_line:
         # the spreads above each count their error at its plausible size and as if independent
         # of the others; a tracking prognosis scales them all by what was realized against the
-        # simulator's truth (``interval_scale``) and by how far this valve's own forecasts were
-        # revised against their spreads (``prognostics.calibration``)
-        interval_factor = estimate.forecasts.factor()
+        # simulator's truth (``interval_scale``), by how far this valve's own forecasts were
+        # revised against their spreads, and by how far its friction grew away from what its
+        # prognoses predicted (``prognostics.calibration``)
+        check = estimate.growth_record.check() if correction is not None else None
+        growth_log_ratio = None if check is None else check.log_ratio
+        interval_factor = checked_factor(estimate.forecasts.factor(), check, estimate.forecasts.relative_spread(),
+                                         tuning.interval_scale)
         scale = tuning.interval_scale * interval_factor
         cov_bw *= scale * scale
         if isinstance(share, ShareEstimate):
+            if correction is not None:
+                # what the growth record checks next: the friction's growth rate predicted now
+                speed_now = float(params.steady_speed(mean_bw[0]))
+                check_point = (math.log(mean_bw[0]), correction.log_ratio_var,
+                               math.exp(share.mu) * rate * speed_now * speed_now)
             share = lognormal_share(share.mu, scale * share.sigma)
         # the rate's path ahead, out past the lowest friction drawn (8 standard deviations)
         b_low = mean_bw[0] - 8.0 * math.sqrt(max(float(cov_bw[0, 0]), 0.0))
@@ -473,21 +496,26 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
         rul_full_motion_s=dist.rul_full_motion_s, eol_usage_s=dist.eol_usage_s,
         converged=usable, converged_usage_s=estimate.converged_usage_s, status=status,
         in_domain=dist.in_domain_fraction >= 0.99 if surrogate is not None else False,
-        unbounded_fraction=dist.unbounded_fraction, trend_slope=slope, interval_factor=interval_factor)
+        unbounded_fraction=dist.unbounded_fraction, trend_slope=slope, interval_factor=interval_factor,
+        growth_check_point=check_point, growth_log_ratio=growth_log_ratio)
 
 
 def record_forecast(estimate: ValveEstimate, prognosis: Prognosis) -> ValveEstimate:
     """``estimate`` with ``prognosis`` (its own, from ``predict``) in its forecast record, when it
-    is a tracking forecast every draw of which reaches end of life; unchanged otherwise.
+    is a tracking forecast every draw of which reaches end of life, and in its growth record
+    when it predicted the friction's growth from the runs' friction; unchanged otherwise.
 
-    The record calibrates later prognoses' intervals (``prognostics.calibration``), so a
-    prediction depends on the forecasts made before it: the service records the prognosis of
+    The records calibrate later prognoses' intervals (``prognostics.calibration``), so a
+    prediction depends on the prognoses made before it: the service records the prognosis of
     every accepted batch, and the evaluation does the same."""
-    r = prognosis.rul_s
-    if prognosis.status != "tracking" or prognosis.unbounded_fraction > 0 or not (
-            math.isfinite(r.p05) and math.isfinite(r.p95) and r.p95 > r.p05):
+    if prognosis.status != "tracking":
         return estimate
     u = estimate.usage_time_s
+    out = estimate
+    if prognosis.growth_check_point is not None:
+        out = replace(out, growth_record=out.growth_record.add(u, *prognosis.growth_check_point))
+    r = prognosis.rul_s
+    if prognosis.unbounded_fraction > 0 or not (math.isfinite(r.p05) and math.isfinite(r.p95) and r.p95 > r.p05):
+        return out
     spread = forecast_spread_s(r.p05, r.p95) / prognosis.interval_factor
-    return replace(estimate, forecasts=estimate.forecasts.add(u, u + r.p50, spread))
-
+    return replace(out, forecasts=out.forecasts.add(u, u + r.p50, spread))

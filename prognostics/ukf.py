@@ -73,7 +73,7 @@ class FilterTuning:
     trend_min_span: float = 0.1  # friction span (share of new-to-EOL) before the trend is used
     min_wear_rel_std: float = 0.005  # floor of w_b's relative std used for prediction
     min_friction_rel_std: float = 0.001  # floor of b's relative std used for prediction
-    interval_scale: float = 0.8  # realized over modelled spread of a tracking prognosis (see predict)
+    interval_scale: float = 0.7  # realized over modelled spread of a tracking prognosis (see predict)
     rul_cap_s: float = 1.0e9  # RUL reported for draws that never reach EOL, s
 
     def __post_init__(self) -> None:

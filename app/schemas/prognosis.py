@@ -90,6 +90,7 @@ def prognosis_document(p: LibraryPrognosis, *, rul_cap_s: float) -> dict[str, An
         "converged_usage_s": _finite(p.converged_usage_s), "status": p.status,
         "in_domain": p.in_domain, "unbounded_fraction": _finite(p.unbounded_fraction),
         "wear_trend_slope": _finite(p.trend_slope), "interval_factor": _finite(p.interval_factor),
+        "friction_growth_ratio": None if p.growth_log_ratio is None else _finite(math.exp(p.growth_log_ratio)),
     }
 
 
@@ -168,7 +169,13 @@ class Prognosis(BaseModel):
         None, description="what this valve's own forecast record scaled the spreads of a tracking prognosis by: "
                           "how far its earlier EOL forecasts were revised against how much their spreads "
                           "narrowed (below 1: the intervals are narrowed; 1 while learning and before there is "
-                          "a record; see docs/api.md)")
+                          "a record; widened where friction_growth_ratio departs from 1 beyond its noise; "
+                          "see docs/api.md)")
+    friction_growth_ratio: float | None = Field(
+        None, description="how much the friction measured on full-voltage strokes grew over the latest half of "
+                          "this valve's record against what its tracking prognoses predicted (1: as predicted; "
+                          "0.95: 5% slower, the RUL is likely longer than the mean says); null before there is "
+                          "such a record")
     ne107: Ne107 | None = Field(None, description="NAMUR NE 107 status (as of the batch; GET adds stale telemetry)")
 
 

@@ -1,6 +1,8 @@
-"""A valve's interval calibration from its forecasts' revisions (prognostics.calibration)."""
+"""A valve's interval calibration from its forecasts' revisions and its friction's growth
+(prognostics.calibration)."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -9,9 +11,10 @@ from hypothesis import strategies as st
 
 from prognostics import FilterTuning, ValveParams, ingest, ingest_and_predict_many, initial_estimate, predict
 from prognostics.calibration import (
-    FIRST_SPACING_S, LAG, MAX_FACTOR, MAX_RECORDS, MIN_FACTOR, PRIOR_WEIGHT, ForecastRecord, forecast_spread_s,
+    CHECK_FROM, FIRST_SPACING_S, LAG, MAX_FACTOR, MAX_RECORDS, MIN_CHECK_POINTS, MIN_FACTOR, PRIOR_WEIGHT, Z90,
+    ForecastRecord, GrowthCheck, GrowthRecord, checked_factor, forecast_spread_s,
 )
-from prognostics.estimate import record_forecast
+from prognostics.estimate import ValveEstimate, record_forecast
 from prognostics.simulate import Scenario, simulate
 
 
@@ -153,3 +156,124 @@ def test_learning_prognoses_are_not_recorded():
     prog = predict(P, T, None, res.estimate)
     assert prog.status == "learning"
     assert record_forecast(res.estimate, prog) is res.estimate
+
+
+# ---- the growth check: the runs' friction against the growth the prognoses predicted ----
+
+
+def _growth_record(usage_s, log_b, rate, var=1e-8) -> GrowthRecord:
+    record = GrowthRecord()
+    for u, y, g in zip(usage_s, log_b, rate):
+        record = record.add(float(u), float(y), var, float(g))
+    return record
+
+
+def _linear_rate_life(kappa: float, n: int = 200, spacing_s: float = 60.0):
+    """A predicted growth rate linear in usage (trapezoids integrate it exactly) and a friction
+    that grew at exactly ``kappa`` times it: ln b = ln b0 + kappa * (a u + c u^2 / 2)."""
+    usage = spacing_s * np.arange(1, n + 1)
+    a, c = 2e-5, 1e-9
+    rate = a + c * usage
+    grown = a * (usage - usage[0]) + 0.5 * c * (usage**2 - usage[0] ** 2)
+    return usage, math.log(1.2) + kappa * grown, rate
+
+
+@pytest.mark.parametrize("kappa", [0.9, 1.0, 1.07])
+def test_a_friction_growing_kappa_times_the_prediction_gives_ln_kappa_exactly(kappa):
+    usage, log_b, rate = _linear_rate_life(kappa)
+    record = _growth_record(usage, log_b, rate)
+    assert len(record.usage_s) <= MAX_RECORDS + 1 and record.spacing_s > FIRST_SPACING_S  # thinned on the way
+    check = record.check()
+    assert check.log_ratio == pytest.approx(math.log(kappa), abs=1e-9)
+    # no scatter about the line: the variance is the runs' own error at the two ends
+    first = next(u for u in record.usage_s if u >= CHECK_FROM * usage[-1])
+    span = record.latest[3] - record.predicted[record.usage_s.index(first)]
+    assert check.log_ratio_var == pytest.approx(2e-8 / span**2 / kappa**2, rel=1e-6)
+
+
+def test_the_check_looks_at_the_latest_half_of_the_record_only():
+    usage, log_b, rate = _linear_rate_life(0.95)
+    early = usage < 0.4 * usage[-1]
+    # a different valve's growth before 40% of the record changes nothing
+    log_b_other = np.where(early, log_b + 0.3 * np.sin(usage), log_b)
+    assert _growth_record(usage, log_b_other, rate).check() == _growth_record(usage, log_b, rate).check()
+
+
+@settings(max_examples=50, deadline=None)
+@given(offset=st.floats(-2.0, 2.0), scale=st.floats(0.2, 5.0), seed=st.integers(0, 2**32 - 1))
+def test_a_shared_friction_offset_changes_nothing_and_a_rate_scaled_by_lambda_moves_the_ratio_by_its_log(
+        offset, scale, seed):
+    usage, log_b, rate = _linear_rate_life(1.0)
+    log_b = log_b + np.random.default_rng(seed).normal(0.0, 2e-3, usage.size)
+    base = _growth_record(usage, log_b, rate).check()
+    shifted = _growth_record(usage, log_b + offset, rate).check()
+    assert shifted.log_ratio == pytest.approx(base.log_ratio, abs=1e-9)
+    assert shifted.log_ratio_var == pytest.approx(base.log_ratio_var, rel=1e-6)
+    scaled = _growth_record(usage, log_b, rate * scale).check()
+    assert scaled.log_ratio == pytest.approx(base.log_ratio - math.log(scale), abs=1e-9)
+
+
+def test_no_check_before_enough_points_or_where_the_friction_did_not_grow():
+    usage, log_b, rate = _linear_rate_life(1.0, n=MIN_CHECK_POINTS - 1)
+    assert GrowthRecord().check() is None
+    assert _growth_record(usage, log_b, rate).check() is None
+    usage, log_b, rate = _linear_rate_life(1.0, n=40)
+    assert _growth_record(usage, log_b, rate).check() is not None
+    assert _growth_record(usage, log_b[::-1], rate).check() is None  # ln b fell as growth was predicted
+
+
+def test_the_growth_record_survives_its_stored_form():
+    usage, log_b, rate = _linear_rate_life(0.97, n=80)
+    record = _growth_record(usage, log_b, rate)
+    assert GrowthRecord.from_dict(record.to_dict()) == record
+
+
+def test_the_checked_factor_holds_the_offset_beyond_its_noise_inside_the_90_percent_interval():
+    check = GrowthCheck(log_ratio=math.log(1.05), log_ratio_var=1e-4)
+    offset = math.sqrt(math.log(1.05) ** 2 - 1e-4)
+    assert checked_factor(0.8, check, 0.02, 0.7) == pytest.approx(math.hypot(0.8, offset / (Z90 * 0.7 * 0.02)),
+                                                                  rel=1e-12)
+    # within its noise, or with no record to size it against, the factor is the revisions' alone
+    assert checked_factor(0.8, GrowthCheck(math.log(1.05), 0.01), 0.02, 0.7) == 0.8
+    assert checked_factor(0.8, None, 0.02, 0.7) == 0.8
+    assert checked_factor(0.8, check, None, 0.7) == 0.8
+    assert checked_factor(0.8, GrowthCheck(math.log(2.0), 0.0), 0.001, 0.7) == MAX_FACTOR
+
+
+def test_a_tracking_prognosis_is_checked_against_its_growth_record_and_recorded_in_it():
+    est = initial_estimate(P, T)
+    for t, u, y in _life_batches(seconds=3000.0):  # the valve reaches end of life at 3,240 s
+        (res, prog), = ingest_and_predict_many([(P, T, None, est, t, u, y)])
+        if prog.status == "tracking" and prog.growth_check_point is not None:
+            # the record's latest point is this prognosis's: usage, the runs' ln b and its
+            # variance, and the growth rate predicted now
+            assert res.estimate.growth_record.latest[0] == prog.usage_time_s
+            assert res.estimate.growth_record.latest[1:3] == prog.growth_check_point[:2]
+            assert res.estimate.growth_record.latest[4] == prog.growth_check_point[2]
+        est = res.estimate
+    assert prog.status == "tracking" and prog.growth_check_point is not None
+    assert len(est.growth_record.usage_s) > MIN_CHECK_POINTS
+    # a record whose friction grew 10% slower than predicted widens the next prognosis
+    u_now, lnb_now, var_now, _, g_now = est.growth_record.latest
+    usage = np.linspace(0.4 * u_now, u_now, 20)
+    rate = np.full(20, g_now)
+    slow = _growth_record(usage, lnb_now + 0.9 * g_now * (usage - u_now), rate, var=var_now)
+    widened = predict(P, T, None, replace(est, growth_record=slow))
+    plain = predict(P, T, None, replace(est, growth_record=GrowthRecord()))
+    expected = checked_factor(est.forecasts.factor(), slow.check(), est.forecasts.relative_spread(), T.interval_scale)
+    assert slow.check().log_ratio == pytest.approx(math.log(0.9), abs=1e-9)
+    assert widened.interval_factor == pytest.approx(expected, rel=1e-12) and expected > plain.interval_factor
+    assert plain.interval_factor == est.forecasts.factor()
+    assert widened.growth_log_ratio == slow.check().log_ratio and plain.growth_log_ratio is None
+    assert widened.rul_s.p95 - widened.rul_s.p05 > plain.rul_s.p95 - plain.rul_s.p05
+
+
+def test_an_estimate_stored_before_the_growth_record_starts_one():
+    est = initial_estimate(P, T)
+    for t, u, y in _life_batches(seconds=1200.0):
+        est = ingest_and_predict_many([(P, T, None, est, t, u, y)])[0][0].estimate
+    stored = est.to_dict()
+    del stored["growth_record"]
+    assert ValveEstimate.from_dict(stored).growth_record == GrowthRecord()
+    assert ValveEstimate.from_dict(est.to_dict()).to_dict() == est.to_dict()
+    assert ValveEstimate.from_dict(est.to_dict()).growth_record == est.growth_record != GrowthRecord()

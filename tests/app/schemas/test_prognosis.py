@@ -67,3 +67,10 @@ def test_no_figure_sent_rests_on_a_capped_draw(capped, spread):
 
 
 _STILL = _still_valve_prognosis()
+
+
+def test_the_growth_check_is_sent_as_the_ratio_of_observed_to_predicted_growth():
+    p = _still_valve_prognosis()
+    assert p.growth_log_ratio is None and prognosis_document(p, rul_cap_s=CAP)["friction_growth_ratio"] is None
+    checked = dataclasses.replace(p, growth_log_ratio=np.log(0.95))
+    assert prognosis_document(checked, rul_cap_s=CAP)["friction_growth_ratio"] == 0.95
