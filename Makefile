@@ -21,9 +21,9 @@ demo: $(STAMP)
 	$(VENV)/bin/valve-health demo $(if $(PORT),--port $(PORT))
 
 # the paper's scenarios on the default and the paper's valve, then three valve families whose
-# seeds were never used for tuning (the defaults were chosen on family 101). Figures and plots go
+# seeds were never used for tuning (the defaults were chosen on families 101 to 1313). Figures and plots go
 # to the untracked artifacts/evaluation/; `make evaluate EVAL_OUT=docs` refreshes the committed ones.
-FAMILY_SEEDS ?= 202 303 404
+FAMILY_SEEDS ?= 1414 1515 1616
 EVAL_OUT ?= artifacts/evaluation
 evaluate: $(STAMP)
 	mkdir -p $(EVAL_OUT)

@@ -53,18 +53,18 @@ def test_evaluate_cli_prints_the_documented_json(tmp_path):
 
 @pytest.mark.slow
 def test_three_family_types_never_used_for_tuning_meet_the_accuracy_floor():
-    """Family 606 was drawn after the defaults were chosen (on family 101) and never tuned on."""
-    summary = evaluate_family(3, 606).summary()
+    """Family 1717 was drawn after every default was chosen (on families 101 to 1313) and never
+    tuned on."""
+    summary = evaluate_family(3, 1717).summary()
     for r in summary["types"]:
         assert r["in_alpha"] >= 0.85, r
-        # 0.90, 1.00, 1.00 here: type606-02's mean RUL is within 0.2% and its calibrated
+        # 0.92, 1.00, 0.92 here: type1717-02's mean RUL is within 0.3% and its calibrated
         # intervals still hold every prediction, so the upper end of 0.75-0.98 is not asserted
         assert r["coverage90"] >= 0.75, r
         assert r["steadiness90"] <= 0.1, r
-        # the mean RUL's median error (-0.9%, -0.2%, -3.3% here: type606-03, a 0.5 s logger,
-        # tracks from 35% of life and runs 9% short until half of it)
+        # the mean RUL's median error (+0.2%, -0.3%, +0.3% here)
         assert abs(r["error_median"]) <= 0.04, r
-        # a 0.5 s logger's intervals stay wide longer (type606-03: 0.26); the target is the median
+        # a 0.5 s logger's intervals stay wide longer; the target is the median
         assert r["rel_width90"] <= 0.6, r
     assert summary["median"]["rel_width90"] <= 0.4
     assert summary["worst"]["in_alpha"] == min(r["in_alpha"] for r in summary["types"])
