@@ -79,6 +79,11 @@ def test_valve_page_draws_its_charts_and_exports_csv(page, server, telemetry, sc
     for chart, rgb in colours.items():
         page.wait_for_function(f"{_pixels(chart, rgb)} > 30")
     assert page.locator("#summary [data-col=status]").inner_text() != "no data"
+    # a learning valve's intervals are as modelled, and there is no growth check yet
+    latest = httpx.get(f"{server.url}/api/v1/valves/a1/prognosis",
+                       headers={"Authorization": "Bearer rd-0123456789abcdef"}).json()
+    assert latest["status"] == "learning" and latest["friction_growth_ratio"] is None
+    assert page.locator("#summary [data-col=calibration] strong").inner_text() == "×1.00"
 
     before = page.evaluate(_pixels("#chart-rul", colours["#chart-rul"]))
     telemetry.post(server, "a1", n=250)  # appended live
@@ -93,6 +98,7 @@ def test_valve_page_draws_its_charts_and_exports_csv(page, server, telemetry, sc
     assert len(rows) == 5  # one snapshot per accepted batch
     assert float(rows[-1]["usage_time_s"]) > float(rows[0]["usage_time_s"])
     assert rows[-1]["rul_p50_s"] != ""
+    assert rows[-1]["interval_factor"] == "1" and rows[-1]["friction_growth_ratio"] == ""
 
     page.select_option("#range", "600")  # last 10 min of usage: all of this short history
     page.wait_for_timeout(200)

@@ -134,6 +134,22 @@ function drawHistory() {
   applyRange();
 }
 
+const CALIBRATION_HELP = "×: what this valve's own record scaled its p05–p95 by (below 1: narrower than modelled, "
+  + "from how far its earlier forecasts were revised). friction growth: how much the friction measured on "
+  + "full-voltage strokes grew over the latest half of its record against what its prognoses predicted; "
+  + "where that departs from 0 beyond its noise, the interval is widened to hold it.";
+
+// "×0.62 · friction growth −4%": the interval factor and, once there is a growth check, how far the
+// measured growth of the friction departed from the predicted one
+function calibration(p) {
+  if (!p || !Number.isFinite(p.interval_factor)) return "–";
+  const factor = `×${p.interval_factor.toFixed(2)}`;
+  const ratio = p.friction_growth_ratio;
+  if (!Number.isFinite(ratio)) return factor;
+  const change = Math.round((ratio - 1) * 100);
+  return `${factor} · friction growth ${change > 0 ? "+" : change < 0 ? "−" : "±"}${Math.abs(change)}%`;
+}
+
 function summary() {
   const p = snapshots.length ? snapshots[snapshots.length - 1].prognosis : valve?.prognosis;
   const status = p?.status ?? "no_data";
@@ -152,6 +168,7 @@ function summary() {
     fact("life", String(valve?.life ?? p?.life ?? 1), { dataset: { col: "life" } }),
     fact("RUL p50 (usage h)", rulHours(p, "p50"), { title: p?.rul_unbounded_reason ?? null }),
     fact("p05–p95 (h)", `${rulHours(p, "p05")} – ${rulHours(p, "p95")}`, { title: p?.rul_unbounded_reason ?? null }),
+    fact("interval calibration", calibration(p), { dataset: { col: "calibration" }, title: CALIBRATION_HELP }),
     fact("usage (h)", fixedHours(p?.usage_time_s)),
     fact("moving", pct(p?.moving_fraction?.mean)),
     fact("90° stroke / limit", p && Number.isFinite(p.stroke_time_s)
@@ -242,12 +259,13 @@ function csv() {
   const header = ["last_t", "usage_time_s", "samples", "status", "friction_mean", "friction_std",
                   "wear_rate_mean", "wear_rate_std", "rul_mean_s", "rul_p05_s", "rul_p50_s", "rul_p95_s",
                   "moving_fraction_mean", "moving_fraction_p05", "moving_fraction_p95",
-                  "steady_speed_mean", "stroke_time_s"];
+                  "steady_speed_mean", "stroke_time_s", "interval_factor", "friction_growth_ratio"];
   const cell = (v) => (v === null || v === undefined ? "" : String(v));
   const lines = rows.map(({ last_t, usage_time_s, samples, prognosis: p }) => [
     last_t, usage_time_s, samples, p.status, p.friction?.mean, p.friction?.std, p.wear_rate?.mean,
     p.wear_rate?.std, p.rul_s?.mean, p.rul_s?.p05, p.rul_s?.p50, p.rul_s?.p95, p.moving_fraction?.mean,
-    p.moving_fraction?.p05, p.moving_fraction?.p95, p.steady_speed?.mean, p.stroke_time_s,
+    p.moving_fraction?.p05, p.moving_fraction?.p95, p.steady_speed?.mean, p.stroke_time_s, p.interval_factor,
+    p.friction_growth_ratio,
   ].map(cell).join(","));
   return [header.join(","), ...lines].join("\n") + "\n";
 }
