@@ -312,7 +312,8 @@ class Prognosis:
     in_domain: bool
     unbounded_fraction: float
     trend_slope: float
-    # what this valve's forecast record scaled a tracking prognosis's spreads by (1 otherwise)
+    # what this valve's records scaled a tracking prognosis's spreads by: the forecast record's
+    # factor, widened by the growth check (1 otherwise; ``prognostics.calibration``)
     interval_factor: float = 1.0
     # what the growth record keeps of this prognosis (``prognostics.calibration.GrowthRecord``):
     # ln b_l from the full-voltage runs, its variance, and the growth rate of ln b predicted now
