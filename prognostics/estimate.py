@@ -137,19 +137,32 @@ class _Work:
     kernel: tuple = ()  # log_rho, converged, repairs, reacquisitions
 
 
+def _checked_samples(name: str, values, n: int | None) -> np.ndarray:
+    """``_as_samples`` for arrays the caller has already found finite: shape and length only."""
+    a = np.ascontiguousarray(values, dtype=np.float64)
+    if a.ndim != 1:
+        raise TelemetryError(f"{name} must be one-dimensional, had shape {a.shape}", field=name, value=a.shape)
+    if n is not None and a.size != n:
+        raise TelemetryError(f"{name} has {a.size} samples, t_s has {n}", field=name, value=a.size)
+    return a
+
+
 def _prepare(params: ValveParams, tuning: FilterTuning, estimate: ValveEstimate, t_s, command_ma,
-             position_deg) -> _Work:
+             position_deg, *, checked: bool = False) -> _Work:
     tuning = tuning.resolve(params)
-    t = _as_samples("t_s", t_s, None)
+    samples = _checked_samples if checked else _as_samples
+    t = samples("t_s", t_s, None)
     if t.size == 0:
         raise TelemetryError("a batch needs at least one sample, had 0", field="t_s", value=0)
-    u = _as_samples("command_ma", command_ma, t.size)
-    y = _as_samples("position_deg", position_deg, t.size)
-    steps = np.diff(t)
-    if steps.size and not np.all(steps > 0):
-        i = int(np.flatnonzero(~(steps > 0))[0]) + 1
-        raise TelemetryError(f"t_s must be strictly increasing, t_s[{i}]={float(t[i])!r} follows {float(t[i - 1])!r}",
-                             field="t_s", value=float(t[i]))
+    u = samples("command_ma", command_ma, t.size)
+    y = samples("position_deg", position_deg, t.size)
+    if not checked:
+        steps = np.diff(t)
+        if steps.size and not np.all(steps > 0):
+            i = int(np.flatnonzero(~(steps > 0))[0]) + 1
+            raise TelemetryError(
+                f"t_s must be strictly increasing, t_s[{i}]={float(t[i])!r} follows {float(t[i - 1])!r}",
+                field="t_s", value=float(t[i]))
     if estimate.last_t is not None and not t[0] > estimate.last_t:
         raise TelemetryError(f"t_s[0]={float(t[0])!r} is not after the last accepted sample {estimate.last_t!r}",
                              field="t_s", value=float(t[0]))
@@ -262,7 +275,7 @@ def ingest_many(batches: Sequence[tuple[ValveParams, FilterTuning, ValveEstimate
 def ingest_and_predict_many(
         items: Sequence[tuple[ValveParams, FilterTuning, SurrogateFit | None, ValveEstimate, np.ndarray,
                               np.ndarray, np.ndarray]],
-        *, executor: Executor | None = None) -> list[tuple[IngestResult, Prognosis]]:
+        *, executor: Executor | None = None, checked: bool = False) -> list[tuple[IngestResult, Prognosis]]:
     """``ingest`` then ``predict`` for batches of *different* valves (what the service does with
     every batch), each valve's filter loop and RUL draws on one thread of ``executor`` (the
     caller owns it; serial when None), so the compiled parts of both run on all cores while
@@ -272,8 +285,13 @@ def ingest_and_predict_many(
     are (ingest result, prognosis of its new estimate), in order; the result's estimate has the
     prognosis in its forecast record (``record_forecast``). Validation errors are raised
     before any filtering starts.
+
+    ``checked``: the caller has validated every item's arrays already (finite, t strictly
+    increasing), as the service's request parser does; they are then not scanned again
+    (~20 us a batch). Shapes, lengths and the start after ``estimate.last_t`` are checked
+    either way.
     """
-    works = [_prepare(p, tu, est, t, u, y) for p, tu, _, est, t, u, y in items]
+    works = [_prepare(p, tu, est, t, u, y, checked=checked) for p, tu, _, est, t, u, y in items]
     surrogates = {id(wk): item[2] for wk, item in zip(works, items)}
 
     def one(wk: _Work) -> tuple[IngestResult, Prognosis]:

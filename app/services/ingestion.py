@@ -198,7 +198,9 @@ def _filter_and_predict(valves: dict[str, _Valve], executor: Executor | None) ->
         feeding = [v for v in round_valves if arrays[id(v)][0].size]
         items = [(v.params, v.tuning, v.fit, current[id(v)], *arrays[id(v)]) for v in feeding]
         try:
-            done = ingest_and_predict_many(items, executor=executor)
+            # the body parser found every array finite and t strictly increasing
+            # (app/services/telemetry_body.py); the loop-fault mask keeps both
+            done = ingest_and_predict_many(items, executor=executor, checked=True)
         except PrognosticsError:
             for v, (params, tuning, _, *rest) in zip(feeding, items):
                 _reject(v.new[k], (params, tuning, *rest))

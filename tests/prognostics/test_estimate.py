@@ -189,6 +189,26 @@ def test_ingest_and_predict_many_equals_ingest_then_predict():
                                   np.array([0.0, 0.0]))])
 
 
+def test_checked_items_give_what_validated_ones_give(sim):
+    """``checked=True`` (arrays the caller validated) skips the scans, not any result."""
+    tel = sim.telemetry
+    fit = fit_surrogate(P, n_friction=6, n_wear=3)
+    est = initial_estimate(P, T)
+    for a, b in ((0, 3000), (3000, 6000), (6000, 9000)):
+        item = (P, T, fit, est, tel.t_s[a:b], tel.command_ma[a:b], tel.position_deg[a:b])
+        (checked, p1), = ingest_and_predict_many([item], checked=True)
+        (plain, p2), = ingest_and_predict_many([item])
+        assert checked.estimate.to_dict() == plain.estimate.to_dict() and p1 == p2
+        est = plain.estimate
+    # the start after the estimate's last sample and the lengths are still checked
+    with pytest.raises(TelemetryError, match="not after"):
+        ingest_and_predict_many([(P, T, None, est, tel.t_s[:2], tel.command_ma[:2], tel.position_deg[:2])],
+                                checked=True)
+    with pytest.raises(TelemetryError, match="samples"):
+        ingest_and_predict_many([(P, T, None, initial_estimate(P, T), tel.t_s[:3], tel.command_ma[:2],
+                                  tel.position_deg[:3])], checked=True)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("period_s", [0.1, 0.5])
 def test_motion_share_times_the_wear_rate_is_the_observed_growth_rate(period_s):
