@@ -189,11 +189,15 @@ class GrowthRecord:
         if n < MIN_CHECK_POINTS or not xs[-1] > xs[0]:
             return None
         mx, my = sum(xs) / n, sum(ys) / n
-        sxx = sum((x - mx) ** 2 for x in xs)
-        slope = sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sxx
+        # sums over lists, not generators: the same additions in the same order, without a
+        # generator frame per term
+        dxs = [x - mx for x in xs]
+        dys = [y - my for y in ys]
+        sxx = sum([dx ** 2 for dx in dxs])
+        slope = sum([dx * dy for dx, dy in zip(dxs, dys)]) / sxx
         if not slope > 0.0:
             return None
-        scatter = sum((y - my - slope * (x - mx)) ** 2 for x, y in zip(xs, ys)) / (n - 2)
+        scatter = sum([(dy - slope * dx) ** 2 for dx, dy in zip(dxs, dys)]) / (n - 2)
         ends = (self.log_friction_var[first] if first < last else lnb_var) + lnb_var
         var = max(scatter / sxx, ends / (xs[-1] - xs[0]) ** 2)
         return GrowthCheck(log_ratio=math.log(slope), log_ratio_var=var / (slope * slope))

@@ -211,12 +211,19 @@ def _finish(work: _Work) -> IngestResult:
         if seg.size:
             acc = trend.pending_s + np.cumsum(dt[seg])
             ticks = np.floor(acc / tuning.trend_interval_s)
-            pick = seg[np.flatnonzero(np.diff(np.concatenate([[0.0], ticks])) > 0)]
+            # a point where the tick count rises (ticks[-1] = 0 before the first); a - b > 0 is
+            # a > b for these finite counts, without the diff's concatenated copy
+            rises = np.empty(ticks.size, dtype=bool)
+            rises[0] = ticks[0] > 0.0
+            np.greater(ticks[1:], ticks[:-1], out=rises[1:])
+            pick = seg[rises]
             pending = float(acc[-1] - ticks[-1] * tuning.trend_interval_s)
             trend = trend.add(b[pick], w[pick], pending)
             # the friction's growth over each sample against steady full-speed motion's
             log_b = np.log(np.maximum(b, 1e-300))
-            step = np.diff(np.concatenate([[math.log(max(float(fs.mean[2]), 1e-300))], log_b]))
+            step = np.empty(n)  # np.diff of ln b with the batch's starting estimate before it
+            step[0] = log_b[0] - math.log(max(float(fs.mean[2]), 1e-300))
+            np.subtract(log_b[1:], log_b[:-1], out=step[1:])
             speed = params.steady_speed(b[seg])
             growth = update_growth(growth, dt[seg], step[seg], w[seg] * speed * speed * dt[seg])
 

@@ -535,6 +535,32 @@ def _cholesky_2x2(cov: np.ndarray) -> np.ndarray:
     return np.array([[l00, 0.0], [l10, math.sqrt(rest)]])
 
 
+# the kernel's view of a surrogate, built once per fit object: (use it, coefficients (3,),
+# domain (4,) as friction min/max, wear min/max); keyed by identity, the fit being immutable
+_SURROGATE_ARRAYS: dict[int, tuple[SurrogateFit | None, tuple[bool, np.ndarray, np.ndarray]]] = {}
+_NO_SURROGATE = (False, np.zeros(3), np.array([0.0, -1.0, 0.0, -1.0]))
+
+
+def _surrogate_arrays(surrogate: SurrogateFit | None) -> tuple[bool, np.ndarray, np.ndarray]:
+    """(use, coefficients, domain) of ``surrogate`` for ``_rul_draws``, cached: building the two
+    small arrays on every prediction cost more than looking them up."""
+    if surrogate is None:
+        return _NO_SURROGATE
+    hit = _SURROGATE_ARRAYS.get(id(surrogate))
+    if hit is not None and hit[0] is surrogate:
+        return hit[1]
+    if not surrogate.success:
+        arrays = _NO_SURROGATE
+    else:
+        d = surrogate.domain
+        arrays = (True, np.asarray(surrogate.coefficients, dtype=np.float64),
+                  np.array([d.friction_min, d.friction_max, d.wear_min, d.wear_max], dtype=np.float64))
+    if len(_SURROGATE_ARRAYS) >= 256:  # a service holds a few model versions; never grow without bound
+        _SURROGATE_ARRAYS.clear()
+    _SURROGATE_ARRAYS[id(surrogate)] = (surrogate, arrays)  # holding it keeps its id from being reused
+    return arrays
+
+
 def rul_distribution(params: ValveParams, surrogate: SurrogateFit | None, mean_bw: np.ndarray,
                      cov_bw: np.ndarray, fraction: FractionEstimate | ShareEstimate, usage_time_s: float, *,
                      trend_slope: float = 0.0, profile: RateProfile | None = None, rul_cap_s: float = 1e9,
@@ -547,24 +573,20 @@ def rul_distribution(params: ValveParams, surrogate: SurrogateFit | None, mean_b
     line w + trend_slope ln(b' / b) (constant for a zero slope).
     """
     z, u = draws if draws is not None else standard_draws()
-    chol = _cholesky_2x2(cov_bw)
-    use = surrogate is not None and surrogate.success
-    coef = np.asarray(surrogate.coefficients if use else (0.0, 0.0, 0.0), dtype=np.float64)
-    d = surrogate.domain if use else None
-    domain = np.array([d.friction_min, d.friction_max, d.wear_min, d.wear_max] if d else [0.0, -1.0, 0.0, -1.0])
+    use, coef, domain = _surrogate_arrays(surrogate)
     f_p, f_q = fraction.quantile_grid()
     stats = np.empty((2, 1 + _SUMMARY_LEVELS.size))
     inside, unbounded, speed_mean, speed_std = _rul_draws(
-        float(mean_bw[0]), float(mean_bw[1]), np.ascontiguousarray(chol), z, u, f_p, f_q, coef, domain, use,
+        float(mean_bw[0]), float(mean_bw[1]), _cholesky_2x2(cov_bw), z, u, f_p, f_q, coef, domain, use,
         params.model_vector(), params.min_steady_speed, params.eol_friction, float(trend_slope), profile is not None,
         profile.span if profile is not None else 1.0, np.exp(-profile.log_ratio) if profile is not None else _FLAT_PROFILE,
         float(rul_cap_s), _GL_NODES, _GL_WEIGHTS, _SUMMARY_LEVELS, stats)
-    full, corrected = (Summary(*map(float, row)) for row in stats)
+    full_row, corrected_row = stats.tolist()  # Python floats, as float() of each would give
     m = z.shape[0]
     return RulDistribution(
-        rul_full_motion_s=full,
-        rul_s=corrected,
-        eol_usage_s=Summary(*(float(usage_time_s + v) for v in stats[1])),  # eq. 21
+        rul_full_motion_s=Summary(*full_row),
+        rul_s=Summary(*corrected_row),
+        eol_usage_s=Summary(*[float(usage_time_s) + v for v in corrected_row]),  # eq. 21
         unbounded_fraction=unbounded / m,
         in_domain_fraction=inside / m if surrogate is not None else 0.0,
         steady_speed_mean=speed_mean,

@@ -312,11 +312,13 @@ def update_strokes(state: StrokeState, params: ValveParams, setpoint_before_rad:
         float(setpoint_before_rad), state.run_setpoint_rad, state.run_start_t, state.open, w, state.samples, t_s,
         setpoint_rad, position_deg, usage_s, usage_dt_s, SETTLE_TIME_CONSTANTS * tau, margin_deg,
         params.position_noise, params.motor_constant, params.supply_voltage, params.resistance, acc)
+    # one tolist() per array: the Python floats float() of each element would give, without
+    # a numpy scalar per field
+    wl, al = w.tolist(), acc.tolist()
     return StrokeState(run_setpoint_rad=float(run_sp), run_start_t=float(run_t), open=bool(is_open),
-                       t0=float(w[0]), y0_deg=float(w[1]), fit_n=int(w[2]), fit_t=float(w[3]), fit_y=float(w[4]),
-                       fit_tt=float(w[5]), fit_ty=float(w[6]), fit_u=float(w[7]),
-                       recent=tuple(w[8:].tolist()), samples=int(count), runs=int(acc[0]),
-                       lines=tuple(acc[1:-1].tolist()), recency_ref=float(acc[-1]))
+                       t0=wl[0], y0_deg=wl[1], fit_n=int(wl[2]), fit_t=wl[3], fit_y=wl[4], fit_tt=wl[5],
+                       fit_ty=wl[6], fit_u=wl[7], recent=tuple(wl[8:]), samples=int(count), runs=int(al[0]),
+                       lines=tuple(al[1:-1]), recency_ref=al[-1])
 
 
 def plateau_friction(state: StrokeState, usage_s: float, memory: int = 0) -> tuple[float, float] | None:

@@ -255,7 +255,7 @@ def update_growth(state: GrowthState, dt_usage_s: np.ndarray, growth: np.ndarray
     blocks, mean, m2, su, sg, se = _close_blocks(cum_u, cum_g, cum_e, GROWTH_BLOCK_S, state.blocks,
                                                  state.block_mean, state.block_m2)
     keep = (state.usage_s / used) ** RECENCY_POWER
-    wg, we, sum_g, sum_e, n, sx, sxx, sx3, sx4, sy, sxy, sxxy, syy = (float(v) for v in sums)
+    wg, we, sum_g, sum_e, n, sx, sxx, sx3, sx4, sy, sxy, sxxy, syy = sums.tolist()  # Python floats
     return GrowthState(growth=state.growth * keep + wg, exposure=state.exposure * keep + we,
                        usage_s=used, total_exposure=state.total_exposure + sum_e,
                        block_usage_s=float(cum_u[-1] - su), block_growth=float(cum_g[-1] - sg),
@@ -295,8 +295,11 @@ def current_share(state: GrowthState, min_growth: float, independent_s: float) -
                   [state.fit_xx, state.fit_x3, state.fit_x4]])
     rhs = np.array([state.fit_y, state.fit_xy, state.fit_xxy])
     g = np.array([0.0, 1.0, 2.0 * state.total_exposure])
+    # both right-hand sides as one (3, 2) array built directly (np.column_stack's Python
+    # wrapper cost more than the solve); rhs and g stay contiguous for the products below
+    both = np.array([[state.fit_y, 0.0], [state.fit_xy, 1.0], [state.fit_xxy, 2.0 * state.total_exposure]])
     try:
-        solved = np.linalg.solve(a, np.column_stack((rhs, g)))  # the coefficients, and a^-1 g
+        solved = np.linalg.solve(a, both)  # the coefficients, and a^-1 g
     except np.linalg.LinAlgError:
         return None
     c = solved[:, 0]

@@ -277,3 +277,37 @@ def test_an_estimate_stored_before_the_growth_record_starts_one():
     assert ValveEstimate.from_dict(stored).growth_record == GrowthRecord()
     assert ValveEstimate.from_dict(est.to_dict()).to_dict() == est.to_dict()
     assert ValveEstimate.from_dict(est.to_dict()).growth_record == est.growth_record != GrowthRecord()
+
+
+def _check_reference(record: GrowthRecord) -> GrowthCheck | None:
+    """``GrowthRecord.check`` as it was, its sums over generators: the oracle of the list form."""
+    if record.latest is None:
+        return None
+    u, lnb, lnb_var, grown, _ = record.latest
+    first = next((i for i, uk in enumerate(record.usage_s) if uk >= CHECK_FROM * u), len(record.usage_s))
+    last = len(record.usage_s) - (1 if record.usage_s and record.usage_s[-1] >= u else 0)
+    xs = record.predicted[first:last] + (grown,)
+    ys = record.log_friction[first:last] + (lnb,)
+    n = len(xs)
+    if n < MIN_CHECK_POINTS or not xs[-1] > xs[0]:
+        return None
+    mx, my = sum(xs) / n, sum(ys) / n
+    sxx = sum((x - mx) ** 2 for x in xs)
+    slope = sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sxx
+    if not slope > 0.0:
+        return None
+    scatter = sum((y - my - slope * (x - mx)) ** 2 for x, y in zip(xs, ys)) / (n - 2)
+    ends = (record.log_friction_var[first] if first < last else lnb_var) + lnb_var
+    var = max(scatter / sxx, ends / (xs[-1] - xs[0]) ** 2)
+    return GrowthCheck(log_ratio=math.log(slope), log_ratio_var=var / (slope * slope))
+
+
+@settings(max_examples=200, deadline=None)
+@given(points=st.lists(st.tuples(st.floats(1.0, 600.0), st.floats(-0.02, 0.05), st.floats(1e-8, 1e-3),
+                                 st.floats(-1e-5, 1e-4)), min_size=0, max_size=80))
+def test_growth_check_equals_its_reference_bit_for_bit(points):
+    record, u, lnb = GrowthRecord(), 0.0, 0.0
+    for du, dlnb, var, rate in points:
+        u, lnb = u + du, lnb + dlnb
+        record = record.add(u, lnb, var, rate)
+        assert repr(record.check()) == repr(_check_reference(record))

@@ -319,3 +319,89 @@ def test_a_measured_share_leaves_only_the_slopes_error_in_the_rate():
     # the floor still holds where the slope is certain
     floored = prediction_covariance(P, fs, tr, 0.0, replace(tuning, min_wear_rel_std=0.1), share_measured=True)
     assert floored[1, 1] == pytest.approx(0.1**2, rel=1e-12)  # narrowed from the filter's, never widened
+
+
+def _finish_reference(work):
+    """``prognostics.estimate._finish`` as it was, the trend's picks and the growth steps through
+    np.diff of concatenated arrays: the oracle of the in-place forms."""
+    from prognostics.estimate import IngestResult
+    from prognostics.strokes import update_strokes
+    from prognostics.ukf import FilterState
+    from prognostics.usage import update_growth, update_usage
+    params, tuning, estimate, fs = work.params, work.tuning, work.estimate, work.estimate.filter
+    omega, b, log_w, pbb, pll, dt, moving_s = work.out
+    log_rho, converged, repairs, reacq = work.kernel
+    w = np.exp(log_w)
+    pww = w * w * pll
+    n = work.t.size
+    cum_usage = estimate.usage.usage_s + np.cumsum(dt)
+    usage = update_usage(estimate.usage, dt, moving_s, tuning.moving_block_s)
+    converged_usage_s = estimate.converged_usage_s
+    if converged and converged_usage_s is None:
+        spread = np.sqrt(np.maximum(pll, 0.0))
+        hit = np.flatnonzero(spread <= tuning.target_spread_initial)
+        converged_usage_s = float(cum_usage[hit[0] if hit.size else n - 1])
+    trend = estimate.trend
+    growth = estimate.growth
+    if converged:
+        seg = np.flatnonzero(cum_usage >= converged_usage_s + tuning.trend_warmup_s)
+        if seg.size:
+            acc = trend.pending_s + np.cumsum(dt[seg])
+            ticks = np.floor(acc / tuning.trend_interval_s)
+            pick = seg[np.flatnonzero(np.diff(np.concatenate([[0.0], ticks])) > 0)]
+            pending = float(acc[-1] - ticks[-1] * tuning.trend_interval_s)
+            trend = trend.add(b[pick], w[pick], pending)
+            log_b = np.log(np.maximum(b, 1e-300))
+            step = np.diff(np.concatenate([[math.log(max(float(fs.mean[2]), 1e-300))], log_b]))
+            speed = params.steady_speed(b[seg])
+            growth = update_growth(growth, dt[seg], step[seg], w[seg] * speed * speed * dt[seg])
+    strokes = update_strokes(estimate.strokes, params, work.u_prev, work.t, work.theta_d, work.y, cum_usage, dt)
+    new = ValveEstimate(
+        filter=FilterState(mean=work.x, cov=work.p, log_wear_noise=float(log_rho), converged=bool(converged),
+                           repairs=fs.repairs + int(repairs)),
+        usage=usage, growth=growth, trend=trend, strokes=strokes, forecasts=estimate.forecasts,
+        growth_record=estimate.growth_record, last_t=float(work.t[-1]), last_command_ma=float(work.u[-1]),
+        samples=estimate.samples + n, converged_usage_s=converged_usage_s,
+        reacquisitions=estimate.reacquisitions + int(reacq))
+    return IngestResult(estimate=new, omega_rad_s=omega, friction=b, wear_rate=w, friction_var=pbb,
+                        wear_rate_var=pww, usage_dt_s=dt, usage_time_s=cum_usage)
+
+
+def _bits(x):
+    """A value's exact content: arrays by dtype, shape and bytes, floats by their hex form."""
+    import dataclasses
+    if dataclasses.is_dataclass(x):
+        return type(x).__name__, [(f.name, _bits(getattr(x, f.name))) for f in dataclasses.fields(x)]
+    if isinstance(x, np.ndarray):
+        return "array", x.dtype.str, x.shape, x.tobytes()
+    if isinstance(x, (tuple, list)):
+        return type(x).__name__, [_bits(v) for v in x]
+    if isinstance(x, float):
+        return "float", x.hex()
+    return type(x).__name__, repr(x)
+
+
+_FINISH_TELEMETRY = {}
+
+
+@settings(max_examples=12, deadline=None)
+@given(cuts=st.lists(st.integers(1, 59_999), min_size=5, max_size=60), resistance=st.booleans())
+def test_finish_equals_its_reference_bit_for_bit(cuts, resistance):
+    """Across convergence, the trend's start and its ticks, on any batch split."""
+    from prognostics.estimate import _filter, _finish, _prepare
+    from prognostics.simulate import paper_scenarios
+    if resistance not in _FINISH_TELEMETRY:
+        scenario = paper_scenarios(P)["resistance" if resistance else "friction"]
+        _FINISH_TELEMETRY[resistance] = simulate(replace(scenario, duration_s=6000.0), P,
+                                                 rng=np.random.default_rng(11)).telemetry
+    tel = _FINISH_TELEMETRY[resistance]
+    est = initial_estimate(P, T)
+    bounds = [0, *sorted(set(cuts)), tel.t_s.size]
+    converged_seen = False
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        work = _filter(_prepare(P, T, est, tel.t_s[a:b], tel.command_ma[a:b], tel.position_deg[a:b]))
+        got = _finish(work)
+        assert _bits(got) == _bits(_finish_reference(work))
+        est = got.estimate
+        converged_seen |= est.trend.n > 0
+    assert converged_seen

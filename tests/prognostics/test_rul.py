@@ -1,6 +1,7 @@
 """RUL distribution: eq. 26 / Algorithm 1 mapping, eq. 20 correction, edge decisions, trend."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -15,6 +16,7 @@ from prognostics.rul import (
     _order_statistics,
     quasi_steady_life_integral,
     rul_distribution,
+    standard_draws,
     trend_life_integral,
 )
 from prognostics.surrogate import simulate_to_eol
@@ -294,3 +296,69 @@ def test_order_statistics_match_numpy_partition(values):
 @njit
 def _numba_partition(x, ks):
     return np.partition(x, ks)
+
+
+def _rul_distribution_reference(params, surrogate, mean_bw, cov_bw, fraction, usage_time_s, *, trend_slope=0.0,
+                                profile=None, rul_cap_s=1e9, draws=None):
+    """``rul_distribution`` as it was before its surrogate arrays were cached and its summaries
+    built from one tolist(): the oracle the faster one must equal bit for bit."""
+    from prognostics.rul import (_FLAT_PROFILE, _GL_NODES, _GL_WEIGHTS, _SUMMARY_LEVELS, RulDistribution,
+                                 Summary, _cholesky_2x2, _rul_draws, standard_draws)
+    z, u = draws if draws is not None else standard_draws()
+    chol = _cholesky_2x2(cov_bw)
+    use = surrogate is not None and surrogate.success
+    coef = np.asarray(surrogate.coefficients if use else (0.0, 0.0, 0.0), dtype=np.float64)
+    d = surrogate.domain if use else None
+    domain = np.array([d.friction_min, d.friction_max, d.wear_min, d.wear_max] if d else [0.0, -1.0, 0.0, -1.0])
+    f_p, f_q = fraction.quantile_grid()
+    stats = np.empty((2, 1 + _SUMMARY_LEVELS.size))
+    inside, unbounded, speed_mean, speed_std = _rul_draws(
+        float(mean_bw[0]), float(mean_bw[1]), np.ascontiguousarray(chol), z, u, f_p, f_q, coef, domain, use,
+        params.model_vector(), params.min_steady_speed, params.eol_friction, float(trend_slope), profile is not None,
+        profile.span if profile is not None else 1.0, np.exp(-profile.log_ratio) if profile is not None else _FLAT_PROFILE,
+        float(rul_cap_s), _GL_NODES, _GL_WEIGHTS, _SUMMARY_LEVELS, stats)
+    full, corrected = (Summary(*map(float, row)) for row in stats)
+    m = z.shape[0]
+    return RulDistribution(
+        rul_full_motion_s=full, rul_s=corrected,
+        eol_usage_s=Summary(*(float(usage_time_s + v) for v in stats[1])),
+        unbounded_fraction=unbounded / m, in_domain_fraction=inside / m if surrogate is not None else 0.0,
+        steady_speed_mean=speed_mean, steady_speed_std=speed_std, trend_slope=float(trend_slope))
+
+
+def _exactly(a, b) -> bool:
+    """Equal field by field, NaN equal to NaN, and of the same types."""
+    return type(a) is type(b) and repr(a) == repr(b)
+
+
+FAILED_FIT = replace(FIT, success=False)
+
+
+@settings(max_examples=150, deadline=None)
+@given(b=st.floats(0.6, 1.9), log_w=st.floats(-12.0, -4.0), rel_b=st.floats(0.0, 0.2), sd_lw=st.floats(0.0, 1.5),
+       corr=st.floats(-0.99, 0.99), f=st.floats(0.05, 0.95), usage=st.floats(0.0, 1e5),
+       which=st.sampled_from(["fit", "none", "failed"]), slope_rel=st.floats(-0.4, 0.6),
+       kind=st.sampled_from(["constant", "line", "profile", "lognormal"]))
+def test_rul_distribution_equals_its_reference_bit_for_bit(b, log_w, rel_b, sd_lw, corr, f, usage, which,
+                                                           slope_rel, kind):
+    from prognostics.rul import WearTrend
+    from prognostics.usage import lognormal_share
+    surrogate = {"fit": FIT, "none": None, "failed": FAILED_FIT}[which]
+    sb = rel_b * b
+    cov = np.array([[sb * sb, corr * sb * sd_lw], [corr * sb * sd_lw, sd_lw * sd_lw]])
+    mean = np.array([b, log_w])
+    w = math.exp(log_w)
+    share = lognormal_share(math.log(f), 0.2) if kind == "lognormal" else fraction(f, conc=50.0)
+    slope, profile = 0.0, None
+    if kind in ("line", "profile"):
+        slope = slope_rel * w
+    if kind == "profile" and slope > 0:
+        # a trend of 40 points about ln b with this rate and slope
+        x = np.log(b) + np.linspace(-0.1, 0.1, 40)
+        trend = WearTrend().add(np.exp(x), w + slope * (x - x.mean()), 0.0)
+        profile = trend.profile(b, trend.slope(P, 0.0), 1.0)
+    kw = dict(trend_slope=slope, profile=profile, rul_cap_s=1e7,
+              draws=None if which == "fit" else standard_draws(200, 3))
+    got = rul_distribution(P, surrogate, mean, cov, share, usage, **kw)
+    assert _exactly(got, _rul_distribution_reference(P, surrogate, mean, cov, share, usage, **kw))
+    assert type(got.eol_usage_s.p50) is float and type(got.rul_s.mean) is float

@@ -237,3 +237,45 @@ def test_a_state_stored_before_the_plateaus_were_fitted_starts_over():
            "y1_deg": 0.0, "b1": 0.0, "u1": 0.0, "samples": 0, "runs": 25, "sum_w": 1.0, "sum_w2": 1.0,
            "sum_wx": 0.01, "sum_wxx": 1e-4}
     assert StrokeState.from_dict(old) == StrokeState()
+
+
+def _update_strokes_reference(state, params, setpoint_before_rad, t_s, setpoint_rad, position_deg, usage_s,
+                              usage_dt_s) -> StrokeState:
+    """``update_strokes`` as it was, each field read back from its array one by one."""
+    from prognostics.strokes import MARGIN_NOISE_STD, SETTLE_TIME_CONSTANTS, _scan as scan
+    tau = params.inertia / (params.friction + params.motor_constant**2 / params.resistance)
+    margin_deg = math.degrees(params.deadband) + MARGIN_NOISE_STD * params.position_noise
+    acc = np.array([state.runs, *state.lines, state.recency_ref], dtype=np.float64)
+    w = np.array([state.t0, state.y0_deg, state.fit_n, state.fit_t, state.fit_y, state.fit_tt, state.fit_ty,
+                  state.fit_u, *state.recent], dtype=np.float64)
+    run_sp, run_t, is_open, count = scan(
+        float(setpoint_before_rad), state.run_setpoint_rad, state.run_start_t, state.open, w, state.samples, t_s,
+        setpoint_rad, position_deg, usage_s, usage_dt_s, SETTLE_TIME_CONSTANTS * tau, margin_deg,
+        params.position_noise, params.motor_constant, params.supply_voltage, params.resistance, acc)
+    return StrokeState(run_setpoint_rad=float(run_sp), run_start_t=float(run_t), open=bool(is_open),
+                       t0=float(w[0]), y0_deg=float(w[1]), fit_n=int(w[2]), fit_t=float(w[3]), fit_y=float(w[4]),
+                       fit_tt=float(w[5]), fit_ty=float(w[6]), fit_u=float(w[7]),
+                       recent=tuple(w[8:].tolist()), samples=int(count), runs=int(acc[0]),
+                       lines=tuple(acc[1:-1].tolist()), recency_ref=float(acc[-1]))
+
+
+_ORACLE_INPUTS = {}
+
+
+@settings(max_examples=40, deadline=None)
+@given(cuts=st.lists(st.integers(1, 11_999), max_size=40), fast=st.booleans())
+def test_update_strokes_equals_its_reference_bit_for_bit(cuts, fast):
+    params, period = (FAST, 0.5) if fast else (P, 0.1)
+    if fast not in _ORACLE_INPUTS:
+        _ORACLE_INPUTS[fast] = _inputs(params, seconds=1200.0 if not fast else 6000.0, period_s=period)[0]
+    t, sp, y, usage, dt = _ORACLE_INPUTS[fast]
+    state = ref = StrokeState()
+    bounds = [0, *sorted(c for c in set(cuts) if c < t.size), t.size]
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        before = sp[a] if a == 0 else sp[a - 1]
+        args = (t[a:b], sp[a:b], y[a:b], usage[a:b], dt[a:b])
+        state = update_strokes(state, params, before, *args)
+        ref = _update_strokes_reference(ref, params, before, *args)
+        assert type(state) is type(ref) and repr(state) == repr(ref)
+        assert all(type(getattr(state, f)) is type(getattr(ref, f)) for f in StrokeState.__slots__)
+    assert state.runs > MIN_RUNS

@@ -1,5 +1,7 @@
 """Moving fraction: running sums and blocks against direct computation; the posterior."""
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -170,3 +172,83 @@ def test_current_share_variance_is_the_least_squares_one():
     assert now.share == pytest.approx(slope, rel=1e-9)
     # polyfit scales by sse / (n - 3); the state counts each point as independent here
     assert now.log_var * slope**2 == pytest.approx(float(g @ cov @ g), rel=1e-6)
+
+
+# --- oracles: the faster forms against the ones they replaced -----------------------------------
+
+def _current_share_reference(state: GrowthState, min_growth: float, independent_s: float):
+    """``current_share`` as it was, with both right-hand sides through np.column_stack."""
+    from prognostics.usage import ShareNow
+    n = state.fit_n
+    if n < 10 or state.total_growth < min_growth:
+        return None
+    a = np.array([[n, state.fit_x, state.fit_xx], [state.fit_x, state.fit_xx, state.fit_x3],
+                  [state.fit_xx, state.fit_x3, state.fit_x4]])
+    rhs = np.array([state.fit_y, state.fit_xy, state.fit_xxy])
+    g = np.array([0.0, 1.0, 2.0 * state.total_exposure])
+    try:
+        solved = np.linalg.solve(a, np.column_stack((rhs, g)))
+    except np.linalg.LinAlgError:
+        return None
+    c = solved[:, 0]
+    spread = float(g @ solved[:, 1])
+    share = float(c[1] + 2.0 * c[2] * state.total_exposure)
+    if not (share > 0.0 and math.isfinite(share)):
+        return None
+    resid_var = max(state.fit_yy - float(c @ rhs), 0.0) / max(n - 3, 1)
+    independent = max(state.usage_s / max(independent_s, 1e-9), 3.0)
+    return ShareNow(share=share, log_var=resid_var * spread * n / independent / (share * share))
+
+
+def _update_growth_reference(state: GrowthState, dt_usage_s, growth, exposure) -> GrowthState:
+    """``update_growth`` as it was, each sum turned into a Python float one by one."""
+    from prognostics.usage import _close_blocks, _growth_pass
+    dt = np.asarray(dt_usage_s, dtype=np.float64)
+    g = np.asarray(growth, dtype=np.float64)
+    e = np.asarray(exposure, dtype=np.float64)
+    used = state.usage_s + float(dt.sum())
+    if not dt.size or used <= 0.0:
+        return state
+    sums = np.empty(13)
+    run_u, run_g, run_e = _growth_pass(np.ascontiguousarray(dt), np.ascontiguousarray(g), np.ascontiguousarray(e),
+                                       state.usage_s, used, state.total_exposure, state.total_growth,
+                                       RECENCY_POWER, sums)
+    cum_u = state.block_usage_s + run_u
+    cum_g = state.block_growth + run_g
+    cum_e = state.block_exposure + run_e
+    blocks, mean, m2, su, sg, se = _close_blocks(cum_u, cum_g, cum_e, GROWTH_BLOCK_S, state.blocks,
+                                                 state.block_mean, state.block_m2)
+    keep = (state.usage_s / used) ** RECENCY_POWER
+    wg, we, sum_g, sum_e, n, sx, sxx, sx3, sx4, sy, sxy, sxxy, syy = (float(v) for v in sums)
+    return GrowthState(growth=state.growth * keep + wg, exposure=state.exposure * keep + we,
+                       usage_s=used, total_exposure=state.total_exposure + sum_e,
+                       block_usage_s=float(cum_u[-1] - su), block_growth=float(cum_g[-1] - sg),
+                       block_exposure=float(cum_e[-1] - se), blocks=blocks, block_mean=float(mean),
+                       block_m2=float(m2), total_growth=state.total_growth + sum_g, fit_n=state.fit_n + int(n),
+                       fit_x=state.fit_x + sx, fit_xx=state.fit_xx + sxx, fit_x3=state.fit_x3 + sx3,
+                       fit_x4=state.fit_x4 + sx4, fit_y=state.fit_y + sy, fit_xy=state.fit_xy + sxy,
+                       fit_xxy=state.fit_xxy + sxxy, fit_yy=state.fit_yy + syy)
+
+
+def _same(a, b) -> bool:
+    """Equal field by field (NaN equal to NaN) and of the same types."""
+    return type(a) is type(b) and repr(a) == repr(b)
+
+
+@settings(max_examples=100, deadline=None)
+@given(n=st.integers(1, 3000), batches=st.integers(1, 6), c1=st.floats(0.1, 2.0), c2=st.floats(-0.5, 0.5),
+       noise=st.floats(0.0, 1e-3), gap=st.floats(0.0, 0.3), seed=st.integers(0, 1000),
+       min_growth=st.floats(0.0, 0.05), independent_s=st.floats(1e-3, 600.0))
+def test_growth_update_and_current_share_equal_their_references_bit_for_bit(n, batches, c1, c2, noise, gap, seed,
+                                                                           min_growth, independent_s):
+    rng = np.random.default_rng(seed)
+    state = ref = GrowthState()
+    for _ in range(batches):
+        dt = np.where(rng.uniform(size=n) < gap, 0.0, 0.1)
+        e = rng.uniform(0.0, 2e-4, size=n)
+        g = (c1 + 2 * c2 * (state.total_exposure + np.cumsum(e))) * e + rng.normal(0.0, noise, n)
+        state = update_growth(state, dt, g, e)
+        ref = _update_growth_reference(ref, dt, g, e)
+        assert _same(state, ref)
+        assert _same(current_share(state, min_growth, independent_s),
+                     _current_share_reference(ref, min_growth, independent_s))
