@@ -102,8 +102,9 @@ class ForecastRecord:
     @classmethod
     def from_dict(cls, d: dict) -> "ForecastRecord":
         latest = d["latest"]
-        return cls(usage_s=tuple(float(v) for v in d["usage_s"]), eol_s=tuple(float(v) for v in d["eol_s"]),
-                   spread_s=tuple(float(v) for v in d["spread_s"]),
+        # map(float, ...) as GrowthRecord reads its tuples: the same floats, no generator frame
+        return cls(usage_s=tuple(map(float, d["usage_s"])), eol_s=tuple(map(float, d["eol_s"])),
+                   spread_s=tuple(map(float, d["spread_s"])),
                    latest=None if latest is None else (float(latest[0]), float(latest[1]), float(latest[2])),
                    spacing_s=float(d["spacing_s"]))
 

@@ -193,7 +193,8 @@ def _finish(work: _Work) -> IngestResult:
     w = np.exp(log_w)
     pww = w * w * pll  # first order in the spread of log w_b
     n = work.t.size
-    cum_usage = estimate.usage.usage_s + np.cumsum(dt)
+    # np.add.accumulate is what np.cumsum runs, less its Python wrapper (1.5 us a call)
+    cum_usage = estimate.usage.usage_s + np.add.accumulate(dt)
     # f_m counts the model trajectory's moving time per substep: counting moving samples
     # misses strokes shorter than the sample period (a 0.5 s logger sees most of them as one)
     usage = update_usage(estimate.usage, dt, moving_s, tuning.moving_block_s)
@@ -209,7 +210,8 @@ def _finish(work: _Work) -> IngestResult:
         # one trend point per trend_interval_s of usage, once the filter has settled
         seg = np.flatnonzero(cum_usage >= converged_usage_s + tuning.trend_warmup_s)
         if seg.size:
-            acc = trend.pending_s + np.cumsum(dt[seg])
+            dt_seg = dt[seg]  # one gather for the four uses below
+            acc = trend.pending_s + np.add.accumulate(dt_seg)
             ticks = np.floor(acc / tuning.trend_interval_s)
             # a point where the tick count rises (ticks[-1] = 0 before the first); a - b > 0 is
             # a > b for these finite counts, without the diff's concatenated copy
@@ -225,7 +227,7 @@ def _finish(work: _Work) -> IngestResult:
             step[0] = log_b[0] - math.log(max(float(fs.mean[2]), 1e-300))
             np.subtract(log_b[1:], log_b[:-1], out=step[1:])
             speed = params.steady_speed(b[seg])
-            growth = update_growth(growth, dt[seg], step[seg], w[seg] * speed * speed * dt[seg])
+            growth = update_growth(growth, dt_seg, step[seg], w[seg] * speed * speed * dt_seg)
 
     strokes = update_strokes(estimate.strokes, params, work.u_prev, work.t, work.theta_d, work.y, cum_usage, dt)
     new = ValveEstimate(
@@ -358,6 +360,14 @@ def _set_variance(cov: np.ndarray, i: int, var: float) -> None:
     """Rescale row and column i of a covariance so that cov[i, i] = var, keeping correlations."""
     if cov[i, i] > 0:
         scale = math.sqrt(var / cov[i, i])
+        if cov.shape == (2, 2):
+            # the prediction's (b, log w_b): the same products element by element, without
+            # two slice views and in-place ufunc calls (the diagonal is scaled twice, as by both)
+            j = 1 - i
+            cov[i, i] = float(cov[i, i]) * scale * scale
+            cov[i, j] = float(cov[i, j]) * scale
+            cov[j, i] = float(cov[j, i]) * scale
+            return
         cov[i, :] *= scale
         cov[:, i] *= scale
     else:
@@ -435,6 +445,7 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
     (``prognostics.usage.current_share``) as far as that one is sure.
     """
     fs = estimate.filter
+    eol_friction = params.eol_friction  # a compiled call per read: read once
     fraction = moving_fraction(estimate.usage, tuning.moving_block_s)
     slope = estimate.trend.slope(params, tuning.trend_min_span) if use_trend else 0.0
     mean_bw = fs.mean[2:4].copy()
@@ -447,7 +458,7 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
         share = growth_share(estimate.growth, fraction, _friction_log_std(fs))
         g = estimate.growth
         share_measured = g.growth > 0.0 and g.exposure > 0.0
-        now = (current_share(g, tuning.trend_min_span * math.log(params.eol_friction / params.friction),
+        now = (current_share(g, tuning.trend_min_span * math.log(eol_friction / params.friction),
                              wear_memory_s(fs, tuning))
                if g.blocks >= SHARE_MIN_BLOCKS and share_measured else None)
         if now is not None:
@@ -489,14 +500,14 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
         if isinstance(share, ShareEstimate):
             if correction is not None:
                 # what the growth record checks next: the friction's growth rate predicted now
-                speed_now = float(params.steady_speed(mean_bw[0]))
+                speed_now = params.steady_speed_one(mean_bw[0])
                 check_point = (math.log(mean_bw[0]), correction.log_ratio_var,
                                math.exp(share.mu) * rate * speed_now * speed_now)
             share = lognormal_share(share.mu, scale * share.sigma)
         # the rate's path ahead, out past the lowest friction drawn (8 standard deviations)
         b_low = mean_bw[0] - 8.0 * math.sqrt(max(float(cov_bw[0, 0]), 0.0))
-        if 0.0 < b_low < params.eol_friction:
-            profile = estimate.trend.profile(b_mean, slope, math.log(params.eol_friction / b_low))
+        if 0.0 < b_low < eol_friction:
+            profile = estimate.trend.profile(b_mean, slope, math.log(eol_friction / b_low))
     dist: RulDistribution = rul_distribution(
         params, surrogate, mean_bw, cov_bw, share, estimate.usage_time_s,
         trend_slope=slope, profile=profile, rul_cap_s=tuning.rul_cap_s, draws=draws)
@@ -505,13 +516,13 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
     usable = use_trend_line
     if estimate.samples == 0:
         status = "no_data"
-    elif b_mean >= params.eol_friction:
+    elif b_mean >= eol_friction:
         status = "end_of_life"
     elif not usable:
         status = "learning"
     else:
         status = "tracking"
-    speed = float(params.steady_speed(b_mean))
+    speed = params.steady_speed_one(b_mean)
     return Prognosis(
         samples=estimate.samples, usage_time_s=estimate.usage_time_s, last_t=estimate.last_t,
         friction_mean=b_mean, friction_std=float(math.sqrt(max(fs.cov[2, 2], 0.0))),

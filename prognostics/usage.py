@@ -25,6 +25,10 @@ _PPF_GRID = special.ndtr(np.linspace(-4.5, 4.5, 19))
 _PPF_NORMAL_SCORES = special.ndtri(_PPF_GRID)  # the standard normal's quantiles there (ShareEstimate)
 
 
+_FRACTION_LEVELS = np.array([0.05, 0.95])  # the fraction's reported percentiles (p05, p95)
+_FRACTION_LEVELS.setflags(write=False)
+
+
 @dataclass(frozen=True, slots=True)
 class UsageState:
     """Running sums over usage time (seconds). Immutable; ``update`` returns a new one."""
@@ -77,8 +81,9 @@ def update_usage(state: UsageState, dt_usage_s: np.ndarray, moving_s: np.ndarray
     """
     dt = np.asarray(dt_usage_s, dtype=np.float64)
     mv = np.asarray(moving_s, dtype=np.float64)
-    cum_u = state.block_usage_s + np.cumsum(dt)
-    cum_m = state.block_moving_s + np.cumsum(mv)
+    # np.add.accumulate is what np.cumsum runs, less its Python wrapper
+    cum_u = state.block_usage_s + np.add.accumulate(dt)
+    cum_m = state.block_moving_s + np.add.accumulate(mv)
     blocks, mean, m2, start_u, start_m, _ = _close_blocks(cum_u, cum_m, cum_u, block_s, state.blocks,
                                                           state.block_mean, state.block_m2)
     rest_u = (cum_u[-1] - start_u) if cum_u.size else state.block_usage_s
@@ -130,7 +135,7 @@ def moving_fraction(state: UsageState, block_s: float) -> FractionEstimate:
             var = w * var_blocks + (1.0 - w) * var
         conc = max(f * (1.0 - f) / var - 1.0, 2.0)
         a, b = f * conc, (1.0 - f) * conc
-    q = special.betaincinv(a, b, np.array([0.05, 0.95]))
+    q = special.betaincinv(a, b, _FRACTION_LEVELS)
     return FractionEstimate(mean=a / (a + b), p05=float(q[0]), p95=float(q[1]), a=float(a), b=float(b))
 
 

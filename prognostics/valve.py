@@ -89,6 +89,12 @@ class ValveParams:
         k = self.motor_constant
         return self.supply_voltage * k / (k * k + np.asarray(friction) * r)
 
+    def steady_speed_one(self, friction: float) -> float:
+        """``steady_speed`` of one friction at the nominal resistance as a Python float, rad/s:
+        the same operations in the same order, without a 0-d array and numpy scalars."""
+        k = self.motor_constant
+        return self.supply_voltage * k / (k * k + float(friction) * self.resistance)
+
     @property
     def nominal_steady_speed(self) -> float:
         return steady_speed_at(self.friction, self.motor_constant, self.resistance, self.supply_voltage)

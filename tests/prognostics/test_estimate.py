@@ -405,3 +405,27 @@ def test_finish_equals_its_reference_bit_for_bit(cuts, resistance):
         est = got.estimate
         converged_seen |= est.trend.n > 0
     assert converged_seen
+
+
+def _set_variance_reference(cov: np.ndarray, i: int, var: float) -> None:
+    """``_set_variance`` as it was for every shape: a row and a column scaled in place."""
+    if cov[i, i] > 0:
+        scale = math.sqrt(var / cov[i, i])
+        cov[i, :] *= scale
+        cov[:, i] *= scale
+    else:
+        cov[i, i] = var
+
+
+@settings(max_examples=300, deadline=None)
+@given(c=st.lists(st.floats(-1e3, 1e3), min_size=4, max_size=4), i=st.integers(0, 1),
+       var=st.floats(0.0, 1e6), zero_diagonal=st.booleans())
+def test_set_variance_of_a_2x2_equals_its_reference_bit_for_bit(c, i, var, zero_diagonal):
+    from prognostics.estimate import _set_variance
+    cov = np.array([[abs(c[0]) + 1e-9, c[1]], [c[2], abs(c[3]) + 1e-9]])
+    if zero_diagonal:
+        cov[i, i] = 0.0
+    got, ref = cov.copy(), cov.copy()
+    _set_variance(got, i, var)
+    _set_variance_reference(ref, i, var)
+    assert got.tobytes() == ref.tobytes()

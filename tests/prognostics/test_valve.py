@@ -167,3 +167,13 @@ def test_one_trajectory_for_three_wear_rates_equals_three_transitions(theta0, th
         assert out[3] == lw
         assert moving == ref_moving
         assert lumped_step(theta0, omega0, b, lw, theta_d, dt, n_sub, MODEL) == (out[0], out[1], out[2], ref_moving)
+
+
+@settings(max_examples=300, deadline=None)
+@given(friction=st.floats(0.0, 50.0))
+def test_steady_speed_of_one_friction_equals_the_array_form_bit_for_bit(friction):
+    p = ValveParams()
+    one = p.steady_speed_one(friction)
+    assert type(one) is float
+    assert one.hex() == float(p.steady_speed(friction)).hex() == float(p.steady_speed(np.float64(friction))).hex()
+    assert p.steady_speed_one(np.float64(friction)).hex() == one.hex()
