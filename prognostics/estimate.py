@@ -507,7 +507,7 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
         # the rate's path ahead, out past the lowest friction drawn (8 standard deviations)
         b_low = mean_bw[0] - 8.0 * math.sqrt(max(float(cov_bw[0, 0]), 0.0))
         if 0.0 < b_low < eol_friction:
-            profile = estimate.trend.profile(b_mean, slope, math.log(eol_friction / b_low))
+            profile = estimate.trend.profile(b_mean, slope, math.log(eol_friction / b_low), rate=rate)
     dist: RulDistribution = rul_distribution(
         params, surrogate, mean_bw, cov_bw, share, estimate.usage_time_s,
         trend_slope=slope, profile=profile, rul_cap_s=tuning.rul_cap_s, draws=draws)

@@ -287,10 +287,12 @@ class WearTrend:
             return mw * sum(q + _resistance_part(q, math.log(b) - mx) for q in friction_wear_shares(mw, slope)) / 2.0
         return mw + slope * (math.log(b) - mx)
 
-    def profile(self, b: float, slope: float, span: float) -> RateProfile | None:
+    def profile(self, b: float, slope: float, span: float, *, rate: float | None = None) -> RateProfile | None:
         """How the rate changes from friction ``b`` on, out to ``span`` in ln b; None where the
-        prediction's rate is constant or follows the line (slope <= 0, or under 30 points)."""
-        rate = self.rate_at(b, slope)
+        prediction's rate is constant or follows the line (slope <= 0, or under 30 points).
+        ``rate``: ``rate_at(b, slope)`` where the caller has it already (computed here otherwise)."""
+        if rate is None:
+            rate = self.rate_at(b, slope)
         if rate is None or not slope > 0.0 or not span > 0.0 or not rate > 0.0:
             return None
         mx, mw, _, _, _ = self._moments()
@@ -319,9 +321,12 @@ class WearTrend:
     def add(self, b: np.ndarray, w: np.ndarray, pending_s: float) -> "WearTrend":
         """Record points of friction ``b`` (N m s/rad) and wear rate ``w``."""
         x = np.log(b)
-        return WearTrend(n=self.n + int(x.size), sum_lb=self.sum_lb + float(x.sum()),
-                         sum_w=self.sum_w + float(w.sum()), sum_lblb=self.sum_lblb + float((x * x).sum()),
-                         sum_lbw=self.sum_lbw + float((x * w).sum()), sum_ww=self.sum_ww + float((w * w).sum()),
+        total = np.add.reduce  # what ndarray.sum() calls, without its Python-level wrapper
+        return WearTrend(n=self.n + int(x.size), sum_lb=self.sum_lb + float(total(x, axis=None)),
+                         sum_w=self.sum_w + float(total(w, axis=None)),
+                         sum_lblb=self.sum_lblb + float(total(x * x, axis=None)),
+                         sum_lbw=self.sum_lbw + float(total(x * w, axis=None)),
+                         sum_ww=self.sum_ww + float(total(w * w, axis=None)),
                          pending_s=pending_s)
 
     def to_dict(self) -> dict:

@@ -88,7 +88,9 @@ def update_usage(state: UsageState, dt_usage_s: np.ndarray, moving_s: np.ndarray
                                                           state.block_mean, state.block_m2)
     rest_u = (cum_u[-1] - start_u) if cum_u.size else state.block_usage_s
     rest_m = (cum_m[-1] - start_m) if cum_m.size else state.block_moving_s
-    return UsageState(usage_s=state.usage_s + float(dt.sum()), moving_s=state.moving_s + float(mv.sum()),
+    total = np.add.reduce  # what ndarray.sum() calls, without its Python-level wrapper
+    return UsageState(usage_s=state.usage_s + float(total(dt, axis=None)),
+                      moving_s=state.moving_s + float(total(mv, axis=None)),
                       block_usage_s=float(rest_u), block_moving_s=float(rest_m), blocks=blocks,
                       block_mean=float(mean), block_m2=float(m2))
 
@@ -244,7 +246,7 @@ def update_growth(state: GrowthState, dt_usage_s: np.ndarray, growth: np.ndarray
     dt = np.asarray(dt_usage_s, dtype=np.float64)
     g = np.asarray(growth, dtype=np.float64)
     e = np.asarray(exposure, dtype=np.float64)
-    used = state.usage_s + float(dt.sum())
+    used = state.usage_s + float(np.add.reduce(dt, axis=None))  # dt.sum() less its wrapper
     if not dt.size or used <= 0.0:  # no samples, or no usage time yet: nothing to add
         return state
     # the share drifts as the valve wears (strokes slow down): a sample recorded at usage u

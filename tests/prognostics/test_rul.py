@@ -362,3 +362,32 @@ def test_rul_distribution_equals_its_reference_bit_for_bit(b, log_w, rel_b, sd_l
     got = rul_distribution(P, surrogate, mean, cov, share, usage, **kw)
     assert _exactly(got, _rul_distribution_reference(P, surrogate, mean, cov, share, usage, **kw))
     assert type(got.eol_usage_s.p50) is float and type(got.rul_s.mean) is float
+
+
+def _trend_add_reference(trend: WearTrend, b: np.ndarray, w: np.ndarray, pending_s: float) -> WearTrend:
+    """``WearTrend.add`` as it was, through ndarray.sum()."""
+    x = np.log(b)
+    return WearTrend(n=trend.n + int(x.size), sum_lb=trend.sum_lb + float(x.sum()),
+                     sum_w=trend.sum_w + float(w.sum()), sum_lblb=trend.sum_lblb + float((x * x).sum()),
+                     sum_lbw=trend.sum_lbw + float((x * w).sum()), sum_ww=trend.sum_ww + float((w * w).sum()),
+                     pending_s=pending_s)
+
+
+@settings(max_examples=200, deadline=None)
+@given(batches=st.lists(st.lists(st.tuples(st.floats(0.5, 2.0), st.floats(1e-6, 1e-2)), max_size=40), max_size=8),
+       span=st.floats(0.01, 2.0))
+def test_trend_add_and_profile_equal_their_references_bit_for_bit(batches, span):
+    trend = ref = WearTrend()
+    for k, batch in enumerate(batches):
+        b = np.array([p[0] for p in batch], dtype=np.float64)
+        w = np.array([p[1] for p in batch], dtype=np.float64)
+        trend = trend.add(b, w, 0.1 * k)
+        ref = _trend_add_reference(ref, b, w, 0.1 * k)
+        assert repr(trend) == repr(ref)
+    b_now = 1.1
+    slope = trend.slope(P, 0.0)
+    rate = trend.rate_at(b_now, slope)
+    given_rate, own = trend.profile(b_now, slope, span, rate=rate), trend.profile(b_now, slope, span)
+    assert (given_rate is None) == (own is None)
+    if own is not None:
+        assert given_rate.span == own.span and given_rate.log_ratio.tobytes() == own.log_ratio.tobytes()

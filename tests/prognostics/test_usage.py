@@ -252,3 +252,33 @@ def test_growth_update_and_current_share_equal_their_references_bit_for_bit(n, b
         assert _same(state, ref)
         assert _same(current_share(state, min_growth, independent_s),
                      _current_share_reference(ref, min_growth, independent_s))
+
+
+def _update_usage_reference(state: UsageState, dt_usage_s, moving_s, block_s: float) -> UsageState:
+    """``update_usage`` as it was, through np.cumsum and ndarray.sum()."""
+    from prognostics.usage import _close_blocks
+    dt = np.asarray(dt_usage_s, dtype=np.float64)
+    mv = np.asarray(moving_s, dtype=np.float64)
+    cum_u = state.block_usage_s + np.cumsum(dt)
+    cum_m = state.block_moving_s + np.cumsum(mv)
+    blocks, mean, m2, start_u, start_m, _ = _close_blocks(cum_u, cum_m, cum_u, block_s, state.blocks,
+                                                          state.block_mean, state.block_m2)
+    rest_u = (cum_u[-1] - start_u) if cum_u.size else state.block_usage_s
+    rest_m = (cum_m[-1] - start_m) if cum_m.size else state.block_moving_s
+    return UsageState(usage_s=state.usage_s + float(dt.sum()), moving_s=state.moving_s + float(mv.sum()),
+                      block_usage_s=float(rest_u), block_moving_s=float(rest_m), blocks=blocks,
+                      block_mean=float(mean), block_m2=float(m2))
+
+
+@settings(max_examples=100, deadline=None)
+@given(sizes=st.lists(st.integers(0, 2000), min_size=1, max_size=8), gap=st.floats(0.0, 0.5),
+       seed=st.integers(0, 1000), block_s=st.floats(5.0, 300.0))
+def test_update_usage_equals_its_reference_bit_for_bit(sizes, gap, seed, block_s):
+    rng = np.random.default_rng(seed)
+    state = ref = UsageState()
+    for n in sizes:
+        dt = np.where(rng.uniform(size=n) < gap, 0.0, rng.uniform(0.05, 0.5, size=n))
+        mv = dt * rng.uniform(size=n)
+        state = update_usage(state, dt, mv, block_s)
+        ref = _update_usage_reference(ref, dt, mv, block_s)
+        assert repr(state) == repr(ref)
