@@ -48,6 +48,20 @@ REGIME_CHANGE = 0.5
 Z90 = 1.6448536269514722
 
 
+def _kept(columns: tuple[tuple[float, ...], ...], point: tuple[float, ...],
+          spacing_s: float) -> tuple[tuple[tuple[float, ...], ...], float]:
+    """A record's kept history (columns of equal length, usage time first) with ``point`` (a value
+    per column) appended when it comes at least ``spacing_s`` after the last kept one, and the
+    spacing: when that makes more than ``MAX_RECORDS``, every other point is dropped and the
+    spacing doubles, so the history stays evenly spaced in usage time."""
+    if columns[0] and point[0] - columns[0][-1] < spacing_s:
+        return columns, spacing_s
+    grown = tuple(column + (value,) for column, value in zip(columns, point))
+    if len(grown[0]) > MAX_RECORDS:
+        return tuple(column[::2] for column in grown), 2.0 * spacing_s
+    return grown, spacing_s
+
+
 @dataclass(frozen=True, slots=True)
 class ForecastRecord:
     """The latest tracking EOL forecast and a thinned history of earlier ones: usage time at
@@ -87,12 +101,7 @@ class ForecastRecord:
         latest = (float(usage_s), float(eol_s), float(spread_s))
         if self.latest is not None and spread_s < REGIME_CHANGE * self.latest[2]:
             return ForecastRecord((latest[0],), (latest[1],), (latest[2],), latest, FIRST_SPACING_S)
-        if self.usage_s and usage_s - self.usage_s[-1] < self.spacing_s:
-            return ForecastRecord(self.usage_s, self.eol_s, self.spread_s, latest, self.spacing_s)
-        us, es, ss = self.usage_s + (latest[0],), self.eol_s + (latest[1],), self.spread_s + (latest[2],)
-        spacing = self.spacing_s
-        if len(us) > MAX_RECORDS:
-            us, es, ss, spacing = us[::2], es[::2], ss[::2], 2.0 * spacing
+        (us, es, ss), spacing = _kept((self.usage_s, self.eol_s, self.spread_s), latest, self.spacing_s)
         return ForecastRecord(us, es, ss, latest, spacing)
 
     def to_dict(self) -> dict:
@@ -163,14 +172,8 @@ class GrowthRecord:
             u0, _, _, p0, r0 = self.latest
             grown = p0 + 0.5 * (r0 + rate_per_s) * max(usage_s - u0, 0.0)
         latest = (float(usage_s), float(log_friction), float(log_friction_var), float(grown), float(rate_per_s))
-        if self.usage_s and usage_s - self.usage_s[-1] < self.spacing_s:
-            return GrowthRecord(self.usage_s, self.log_friction, self.log_friction_var, self.predicted, latest,
-                                self.spacing_s)
-        us, ls = self.usage_s + (latest[0],), self.log_friction + (latest[1],)
-        vs, ps = self.log_friction_var + (latest[2],), self.predicted + (latest[3],)
-        spacing = self.spacing_s
-        if len(us) > MAX_RECORDS:
-            us, ls, vs, ps, spacing = us[::2], ls[::2], vs[::2], ps[::2], 2.0 * spacing
+        (us, ls, vs, ps), spacing = _kept((self.usage_s, self.log_friction, self.log_friction_var, self.predicted),
+                                          latest[:4], self.spacing_s)
         return GrowthRecord(us, ls, vs, ps, latest, spacing)
 
     def check(self) -> GrowthCheck | None:
