@@ -55,6 +55,7 @@ DRAW_SEED = 20150101
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(12)
 _SUMMARY_LEVELS = np.array([0.05, 0.10, 0.50, 0.95])
 _FLAT_PROFILE = np.ones((2, 2))  # the inverse ratio of a constant rate
+LOG_SERIES_REACH = 0.02  # how far from the mean friction's node logs a draw's come from a series (``_rul_draws``)
 
 
 @lru_cache(maxsize=4)
@@ -74,8 +75,14 @@ def standard_draws(n: int = N_DRAWS, seed: int = DRAW_SEED) -> tuple[np.ndarray,
 def _quasi_steady_life(b, k, r, vu, b_eol):
     """w_b * RUL_100% at steady speed: the integral of db / (b omega_ss(b)^2) from b to b_eol."""
     b = min(max(b, 1e-12), b_eol)
+    return _quasi_steady_life_log(b, math.log(b_eol / b), k, r, vu, b_eol)
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _quasi_steady_life_log(b, log_eol, k, r, vu, b_eol):
+    """``_quasi_steady_life`` at 0 < b <= b_eol given log_eol = ln(b_eol / b)."""
     k2 = k * k
-    g = k2 * k2 * math.log(b_eol / b) + 2.0 * k2 * r * (b_eol - b) + 0.5 * r * r * (b_eol * b_eol - b * b)
+    g = k2 * k2 * log_eol + 2.0 * k2 * r * (b_eol - b) + 0.5 * r * r * (b_eol * b_eol - b * b)
     return g / (vu * vu * k2)
 
 
@@ -86,7 +93,24 @@ def _trend_life(b, w, slope, k, r, vu, b_eol, nodes, weights):
     inf where the rate is not positive somewhere on the way.
     """
     lo = min(b, b_eol)
-    if w <= 0.0 or w + slope * math.log(b_eol / lo) <= 0.0:
+    logs = np.empty(nodes.shape[0] + 1)
+    _node_logs(lo, b_eol, nodes, logs)
+    return _trend_life_logs(lo, w, slope, k, r, vu, b_eol, nodes, weights, logs)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _node_logs(lo, b_eol, nodes, out):
+    """ln(x_i / lo) at the Gauss-Legendre nodes x_i on [lo, b_eol], then ln(b_eol / lo), into out."""
+    half = 0.5 * (b_eol - lo)
+    for i in range(nodes.shape[0]):
+        out[i] = math.log((lo + half * (1.0 + nodes[i])) / lo)
+    out[nodes.shape[0]] = math.log(b_eol / lo)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _trend_life_logs(lo, w, slope, k, r, vu, b_eol, nodes, weights, logs):
+    """``_trend_life`` from lo = min(b, b_eol) given ``_node_logs``' values."""
+    if w <= 0.0 or w + slope * logs[nodes.shape[0]] <= 0.0:
         return math.inf
     half = 0.5 * (b_eol - lo)
     k2 = k * k
@@ -94,7 +118,7 @@ def _trend_life(b, w, slope, k, r, vu, b_eol, nodes, weights):
     for i in range(nodes.shape[0]):
         x = lo + half * (1.0 + nodes[i])
         c = k2 + x * r  # 1 / (x omega_ss(x)^2) = (k^2 + x R)^2 / (x Vu^2 k^2)
-        acc += weights[i] * c * c / ((w + slope * math.log(x / lo)) * x)
+        acc += weights[i] * c * c / ((w + slope * logs[i]) * x)
     return half * acc / (vu * vu * k2)
 
 
@@ -134,9 +158,17 @@ def _profile_life(b, w, span, inverse_ratio, row, k, r, vu, b_eol, nodes, weight
     """RUL_100% when the wear rate from ``b`` on is w / inverse_ratio[row] at ln(b' / b)
     (inverse_ratio (2, m) tabulated from 0 to span, held beyond): Gauss-Legendre on [b, b_eol].
     The inverse is interpolated, not the log: the integrand takes it as it is (no exp per node)."""
+    lo = min(b, b_eol)
+    logs = np.empty(nodes.shape[0] + 1)
+    _node_logs(lo, b_eol, nodes, logs)
+    return _profile_life_logs(lo, w, span, inverse_ratio, row, k, r, vu, b_eol, nodes, weights, logs)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _profile_life_logs(lo, w, span, inverse_ratio, row, k, r, vu, b_eol, nodes, weights, logs):
+    """``_profile_life`` from lo = min(b, b_eol) given ``_node_logs``' values."""
     if w <= 0.0:
         return math.inf
-    lo = min(b, b_eol)
     half = 0.5 * (b_eol - lo)
     k2 = k * k
     m = inverse_ratio.shape[1]
@@ -144,7 +176,7 @@ def _profile_life(b, w, span, inverse_ratio, row, k, r, vu, b_eol, nodes, weight
     acc = 0.0
     for i in range(nodes.shape[0]):
         x = lo + half * (1.0 + nodes[i])
-        pos = math.log(x / lo) * per_step
+        pos = logs[i] * per_step
         if pos >= m - 1:
             inv = inverse_ratio[row, m - 1]
         else:
@@ -476,13 +508,35 @@ def _summary(x, levels, out):
 
 @njit(cache=True, nogil=True, fastmath=FASTMATH)
 def _rul_draws(mean_b, mean_log_w, chol, z, u, f_p, f_q, coef, domain, use_surrogate, model, omega_min,
-               b_eol, slope, use_profile, span, inverse_ratio, cap, nodes, weights, levels, stats):
+               b_eol, slope, use_profile, span, inverse_ratio, cap, nodes, weights, levels, stats, series_reach):
     """The draw loop of ``rul_distribution``; fills stats (2, 1 + len(levels)) for RUL_100% and
-    RUL, returns (in-domain count, unbounded count, speed mean, speed std)."""
+    RUL, returns (in-domain count, unbounded count, speed mean, speed std).
+
+    Along a profile or a line, each draw needs ln(x_i / b) at the nodes x_i on [b, b_eol] and
+    ln(b_eol / b). With x_i / b = 1 + c u_i (c = b_eol / b - 1, u_i = (1 + node_i) / 2), each is
+    the mean friction's ln(1 + c_m u_i) plus log1p(e), e = (c - c_m) u_i / (1 + c_m u_i): a draw
+    whose |e| stays within ``series_reach`` takes log1p(e) from its series to e^5 (a truncation
+    below e^6 / 6, 1e-11 at 0.02) instead of 13 logs; the others, and all at series_reach 0,
+    take the logs themselves."""
     k = model[M_MOTOR_CONSTANT]
     r = model[M_RESISTANCE]
     vu = model[M_SUPPLY_VOLTAGE]
     m = z.shape[0]
+    use_logs = use_profile or slope != 0.0
+    n_nodes = nodes.shape[0]
+    logs = np.empty(n_nodes + 1)
+    mean_logs = np.empty(n_nodes + 1)
+    gain = np.empty(n_nodes + 1)  # d ln(1 + c u_i) / dc at the mean friction's c_m
+    series = use_logs and series_reach > 0.0 and 1e-12 <= mean_b < b_eol
+    c_mean = 0.0
+    reach_c = 0.0  # the largest |c - c_m| the series serves
+    if series:
+        c_mean = b_eol / mean_b - 1.0
+        _node_logs(mean_b, b_eol, nodes, mean_logs)
+        for j in range(n_nodes + 1):
+            unit = 0.5 * (1.0 + nodes[j]) if j < n_nodes else 1.0
+            gain[j] = unit / (1.0 + c_mean * unit)
+        reach_c = series_reach / gain[n_nodes]  # u / (1 + c_m u) is largest at u = 1
     rul100 = np.empty(m)
     rul = np.empty(m)
     inside = 0
@@ -500,15 +554,27 @@ def _rul_draws(mean_b, mean_log_w, chol, z, u, f_p, f_q, coef, domain, use_surro
                 inside += 1
             else:  # Algorithm 1 directly: never extrapolate the fit
                 x = simulate_to_eol(b, w, model, omega_min, cap)
-            if use_profile or slope != 0.0:
+            if use_logs:
+                lo = min(b, b_eol)
+                dc = b_eol / b - 1.0 - c_mean if series and b >= 1e-12 else math.inf
+                if abs(dc) <= reach_c:
+                    for j in range(n_nodes + 1):
+                        e = dc * gain[j]
+                        logs[j] = mean_logs[j] + e * (1.0 - e * (0.5 - e * (1.0 / 3.0 - e * (0.25 - 0.2 * e))))
+                else:
+                    _node_logs(lo, b_eol, nodes, logs)
                 # the constant-rate life this scales; 0 when w overflowed (a draw far in the tail)
-                constant = _quasi_steady_life(b, k, r, vu, b_eol) / w
+                if b >= 1e-12:
+                    constant = _quasi_steady_life_log(b, logs[n_nodes], k, r, vu, b_eol) / w
+                else:
+                    constant = _quasi_steady_life(b, k, r, vu, b_eol) / w
                 if not constant > 0.0:
                     ratio = math.inf
                 elif use_profile:  # the two wear-mode splits on alternate draws
-                    ratio = _profile_life(b, w, span, inverse_ratio, i % 2, k, r, vu, b_eol, nodes, weights) / constant
+                    ratio = _profile_life_logs(lo, w, span, inverse_ratio, i % 2, k, r, vu, b_eol, nodes, weights,
+                                               logs) / constant
                 else:
-                    ratio = _trend_life(b, w, slope, k, r, vu, b_eol, nodes, weights) / constant
+                    ratio = _trend_life_logs(lo, w, slope, k, r, vu, b_eol, nodes, weights, logs) / constant
                 x = x * ratio if math.isfinite(ratio) else cap
         x = min(x, cap)
         rul100[i] = x
@@ -569,13 +635,16 @@ def _surrogate_arrays(surrogate: SurrogateFit | None) -> tuple[bool, np.ndarray,
 def rul_distribution(params: ValveParams, surrogate: SurrogateFit | None, mean_bw: np.ndarray,
                      cov_bw: np.ndarray, fraction: FractionEstimate | ShareEstimate, usage_time_s: float, *,
                      trend_slope: float = 0.0, profile: RateProfile | None = None, rul_cap_s: float = 1e9,
-                     draws: tuple[np.ndarray, np.ndarray] | None = None) -> RulDistribution:
+                     draws: tuple[np.ndarray, np.ndarray] | None = None,
+                     series_reach: float = LOG_SERIES_REACH) -> RulDistribution:
     """Map N(mean_bw, cov_bw) over (b, log w_b) and the moving-fraction posterior to RUL.
 
     mean_bw (2,), cov_bw (2, 2) as the filter carries them (w_b through its logarithm, so
     every draw wears); ``draws`` are (z (m, 2) standard normals, u (m,) uniforms). The rate
     ahead follows ``profile`` (each draw's rate scaled along it) when one is given, else the
-    line w + trend_slope ln(b' / b) (constant for a zero slope).
+    line w + trend_slope ln(b' / b) (constant for a zero slope). Along either, draws near the
+    mean friction take their logs at the quadrature nodes from a series about the mean's
+    (``_rul_draws``; 0: every draw its own logs).
     """
     z, u = draws if draws is not None else standard_draws()
     use, coef, domain = _surrogate_arrays(surrogate)
@@ -585,7 +654,7 @@ def rul_distribution(params: ValveParams, surrogate: SurrogateFit | None, mean_b
         float(mean_bw[0]), float(mean_bw[1]), _cholesky_2x2(cov_bw), z, u, f_p, f_q, coef, domain, use,
         params.model_vector(), params.min_steady_speed, params.eol_friction, float(trend_slope), profile is not None,
         profile.span if profile is not None else 1.0, np.exp(-profile.log_ratio) if profile is not None else _FLAT_PROFILE,
-        float(rul_cap_s), _GL_NODES, _GL_WEIGHTS, _SUMMARY_LEVELS, stats)
+        float(rul_cap_s), _GL_NODES, _GL_WEIGHTS, _SUMMARY_LEVELS, stats, float(series_reach))
     full_row, corrected_row = stats.tolist()  # Python floats, as float() of each would give
     m = z.shape[0]
     return RulDistribution(

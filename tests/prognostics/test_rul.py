@@ -12,6 +12,7 @@ from numba import njit
 from prognostics import ValveParams, fit_surrogate
 from prognostics.rul import (
     _SUMMARY_LEVELS,
+    LOG_SERIES_REACH,
     WearTrend,
     _order_statistics,
     quasi_steady_life_integral,
@@ -274,6 +275,50 @@ def test_alternate_draws_follow_the_two_wear_mode_paths():
     assert d.rul_full_motion_s.mean == pytest.approx(0.5 * (lives[0] + lives[1]), rel=2e-3)
 
 
+@settings(max_examples=150, deadline=None)
+@given(b=st.floats(0.3, 2.4), log_w=st.floats(-12.0, -4.0), rel_b=st.floats(0.0, 0.3), sd_lw=st.floats(0.0, 1.5),
+       corr=st.floats(-0.99, 0.99), f=st.floats(0.05, 0.95), slope_rel=st.floats(-0.6, 0.6),
+       curve=st.floats(-0.5, 0.5), span=st.floats(0.01, 2.0))
+def test_node_logs_from_the_series_give_the_lives_of_each_draw_taking_its_own(
+        b, log_w, rel_b, sd_lw, corr, f, slope_rel, curve, span):
+    """Along a line or a profile, the draws whose node logs come from the series about the mean
+    friction's give every figure within 1e-9 of the draws each taking its own logs, and the same
+    capped and in-domain counts; friction spreads up to 30% (most draws then outside the series'
+    reach) and means past EOL included."""
+    sb = rel_b * b
+    cov = np.array([[sb * sb, corr * sb * sd_lw], [corr * sb * sd_lw, sd_lw * sd_lw]])
+    w = math.exp(log_w)
+    x = np.log(b) + np.linspace(-0.1, 0.1, 40)
+    trend = WearTrend().add(np.exp(x), w + slope_rel * w * (x - x.mean()) * (1.0 + curve * (x - x.mean())), 0.0)
+    slope = trend.slope(P, 0.0)
+    kw = dict(trend_slope=slope, profile=trend.profile(b, slope, span), rul_cap_s=1e9)
+    args = (P, FIT, np.array([b, log_w]), cov, fraction(f, conc=50.0), 100.0)
+    series = rul_distribution(*args, **kw)
+    own = rul_distribution(*args, **kw, series_reach=0.0)
+    for name in ("rul_full_motion_s", "rul_s", "eol_usage_s"):
+        got, want = getattr(series, name).as_dict(), getattr(own, name).as_dict()
+        for key in want:
+            assert got[key] == pytest.approx(want[key], rel=1e-9, abs=1e-12), (name, key)
+    assert (series.unbounded_fraction, series.in_domain_fraction) == (own.unbounded_fraction, own.in_domain_fraction)
+
+
+def test_a_converged_friction_spread_takes_every_draw_through_the_series():
+    """At a converged valve's friction spread (0.3%, three times the prediction's floor
+    min_friction_rel_std), every draw is within the series' reach: the lives then differ from
+    the own-log ones, by less than 1e-9 (a series that served none would give the same bits)."""
+    b, w = 1.2, 1e-3
+    cov = np.diag([(0.003 * b) ** 2, 0.05 ** 2])
+    args = (P, FIT, np.array([b, math.log(w)]), cov, fraction(0.8), 0.0)
+    series = rul_distribution(*args, trend_slope=-0.2 * w)
+    own = rul_distribution(*args, trend_slope=-0.2 * w, series_reach=0.0)
+    assert series.rul_s.mean != own.rul_s.mean
+    assert series.rul_s.mean == pytest.approx(own.rul_s.mean, rel=1e-9)
+    z, _ = standard_draws()
+    c_mean = P.eol_friction / b - 1.0
+    widest = max(abs(P.eol_friction / (b + 0.003 * b * zi) - 1.0 - c_mean) for zi in z[:, 0]) / (1.0 + c_mean)
+    assert widest <= LOG_SERIES_REACH
+
+
 _DRAW_VALUES = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=64),
                          st.sampled_from([0.0, -0.0, 1.0, 2.0, 1e9, math.inf]))
 
@@ -299,7 +344,7 @@ def _numba_partition(x, ks):
 
 
 def _rul_distribution_reference(params, surrogate, mean_bw, cov_bw, fraction, usage_time_s, *, trend_slope=0.0,
-                                profile=None, rul_cap_s=1e9, draws=None):
+                                profile=None, rul_cap_s=1e9, draws=None, series_reach=LOG_SERIES_REACH):
     """``rul_distribution`` as it was before its surrogate arrays were cached and its summaries
     built from one tolist(): the oracle the faster one must equal bit for bit."""
     from prognostics.rul import (_FLAT_PROFILE, _GL_NODES, _GL_WEIGHTS, _SUMMARY_LEVELS, RulDistribution,
@@ -316,7 +361,7 @@ def _rul_distribution_reference(params, surrogate, mean_bw, cov_bw, fraction, us
         float(mean_bw[0]), float(mean_bw[1]), np.ascontiguousarray(chol), z, u, f_p, f_q, coef, domain, use,
         params.model_vector(), params.min_steady_speed, params.eol_friction, float(trend_slope), profile is not None,
         profile.span if profile is not None else 1.0, np.exp(-profile.log_ratio) if profile is not None else _FLAT_PROFILE,
-        float(rul_cap_s), _GL_NODES, _GL_WEIGHTS, _SUMMARY_LEVELS, stats)
+        float(rul_cap_s), _GL_NODES, _GL_WEIGHTS, _SUMMARY_LEVELS, stats, series_reach)
     full, corrected = (Summary(*map(float, row)) for row in stats)
     m = z.shape[0]
     return RulDistribution(
