@@ -240,12 +240,12 @@ def run_demo(*, valves: int = 12, speed: float = 200.0, port: int | None = None,
     settings = Settings(database_url=f"sqlite:///{path}", host="127.0.0.1", port=port, api_keys="",
                         future_tolerance_s=DEMO_FUTURE_TOLERANCE_S)
     upgrade(settings.database_url)
-    from prognostics.warmup import warm_up
+    from app.services.warmup import warm_up_service
 
     print("valve-health demo: loading the compiled kernels (the first run after installing compiles "
           "them, about half a minute)")
     sys.stdout.flush()
-    warm_up()
+    warm_up_service()
     server, thread = _start_server(create_app(settings, start_worker=True), sock)
     base = f"http://127.0.0.1:{port}"
     print(f"valve-health demo: serving on {base} (database {path})")

@@ -52,12 +52,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
 
 def _served_app(settings, *, start_worker: bool):
-    from prognostics.warmup import warm_up
-
     from app.main import create_app
-    from app.services.ne107 import compile_travel_check
+    from app.services.warmup import warm_up_service
 
-    log.info("compiled kernels ready in %.1f s", warm_up() + compile_travel_check())
+    log.info("compiled kernels ready in %.1f s", warm_up_service())
     app = create_app(settings, start_worker=start_worker)
     # Everything loaded so far (libraries, compiled kernels, the app) lives as long as the
     # process: keep it out of the cyclic collector's full passes, which otherwise walk it

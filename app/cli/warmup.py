@@ -7,11 +7,9 @@ import argparse
 
 
 def cmd_warmup(_args: argparse.Namespace) -> int:
-    from prognostics.warmup import warm_up
+    from app.services.warmup import warm_up_service
 
-    from app.services.ne107 import compile_travel_check
-
-    print(f"compiled kernels ready in {warm_up() + compile_travel_check():.1f} s")
+    print(f"compiled kernels ready in {warm_up_service():.1f} s")
     return 0
 
 

@@ -4,13 +4,16 @@ slower at 100k samples); every error names the field, the sample index and the p
 
 from __future__ import annotations
 
+import math
 import threading
+import time
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import orjson
 import simdjson
+from numba import njit
 
 from app.errors import InvalidInput, Loc, PayloadTooLarge, echo
 from app.schemas.identifiers import ID_RE, ID_RULE, MAX_BATCH_ID_LENGTH, TEXT_RE
@@ -284,6 +287,38 @@ def _parser(body_bytes: int) -> simdjson.Parser:
     return parser
 
 
+@njit(cache=True, nogil=True)
+def _samples_pass(t, u, y, max_t_s, command_ma_min, command_ma_max, position_deg_min, position_deg_max,
+                  loop_fault_ma_low, loop_fault_ma_high):
+    """Whether one batch's columns (equal lengths, n >= 1) pass every check of the full parser,
+    in one pass: all finite, t strictly increasing and at most max_t_s, the command and the
+    position inside their bands (a comparison with NaN fails). 0: they do not (the full parser
+    then names the sample and the problem); 1: they do, every command inside the NE 43 loop
+    band; 2: they do, with loop-fault commands (``loop_band`` gives the mask)."""
+    previous = -math.inf
+    faults = False
+    for i in range(t.shape[0]):
+        ti, ui, yi = t[i], u[i], y[i]
+        if not (previous < ti <= max_t_s and math.isfinite(ti)):
+            return 0
+        if not (command_ma_min <= ui <= command_ma_max and position_deg_min <= yi <= position_deg_max):
+            return 0
+        if not (math.isfinite(ui) and math.isfinite(yi)):
+            return 0
+        if not (loop_fault_ma_low <= ui <= loop_fault_ma_high):
+            faults = True
+        previous = ti
+    return 2 if faults else 1
+
+
+def compile_sample_check() -> float:
+    """Load (or compile) the fast path's sample check before requests arrive; returns seconds."""
+    started = time.perf_counter()
+    column = np.frombuffer(np.array([1.0, 2.0]).tobytes(), dtype=np.float64)  # read-only, as the parser's
+    _samples_pass(column, column, column, 3.0, 0.0, 21.0, 0.0, 90.0, 3.6, 21.0)
+    return time.perf_counter() - started
+
+
 def _fast_batches(body: bytes, limits: TelemetryLimits, *,
                   valve_id: str | None) -> list[ParsedBatch] | None:
     if body.startswith(b"\xef\xbb\xbf"):  # simdjson skips a byte-order mark; JSON (and orjson) do not
@@ -312,7 +347,7 @@ def _fast_batches(body: bytes, limits: TelemetryLimits, *,
             vid = valve_id if valve_id is not None else item.get("valve_id")
             if not isinstance(vid, str) or not ID_RE.fullmatch(vid):
                 return None
-            batch_id = item.get("batch_id")
+            batch_id = item.get("batch_id") if "batch_id" in keys else None  # a missing key's get costs 8 us
             if batch_id is not None:
                 if not _valid_batch_id(batch_id):
                     return None
@@ -334,21 +369,15 @@ def _fast_batches(body: bytes, limits: TelemetryLimits, *,
     # as_buffer flattens nested arrays: accept only when the body has no '[' but the known ones
     if body.count(b"[") != expected_brackets:
         return None
-    t, u, y = (np.concatenate([r[2][k] for r in rows]) for k in range(3))
-    ends = np.cumsum([r[2][0].size for r in rows])
-    if not (np.isfinite(t).all() and np.isfinite(u).all() and np.isfinite(y).all()):
-        return None
-    if t.max() > limits.max_t_s:
-        return None
-    steps = np.diff(t)
-    steps[ends[:-1] - 1] = 1.0  # a batch's first sample need not follow the previous batch's last
-    if steps.size and not (steps > 0).all():
-        return None
-    if ((u < limits.command_ma_min) | (u > limits.command_ma_max)).any():
-        return None
-    if ((y < limits.position_deg_min) | (y > limits.position_deg_max)).any():
-        return None
+    masks = []
+    for _, _, (t, u, y) in rows:
+        passed = _samples_pass(t, u, y, limits.max_t_s, limits.command_ma_min, limits.command_ma_max,
+                               limits.position_deg_min, limits.position_deg_max, limits.loop_fault_ma_low,
+                               limits.loop_fault_ma_high)
+        if not passed:
+            return None
+        masks.append(None if passed == 1 else _loop_band(u, limits))
     locs = [("body",)] if valve_id is not None else [("body", "batches", i) for i in range(len(rows))]
     return [ParsedBatch(valve_id=vid, batch_id=batch_id, t_s=cols[0], command_ma=cols[1],
-                           position_deg=cols[2], loc=loc, in_loop_band=_loop_band(cols[1], limits))
-            for (vid, batch_id, cols), loc in zip(rows, locs)]
+                           position_deg=cols[2], loc=loc, in_loop_band=mask)
+            for (vid, batch_id, cols), loc, mask in zip(rows, locs, masks)]

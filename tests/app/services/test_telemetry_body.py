@@ -26,6 +26,7 @@ MUTATIONS = {
     "string sample": lambda b, i: b["position_deg"].__setitem__(i % len(b["position_deg"]), "1.0"),
     "not increasing": lambda b, i: b["t"].__setitem__(i % len(b["t"]), -1.0),
     "out of band": lambda b, i: b["command_ma"].__setitem__(i % len(b["command_ma"]), 25.0),
+    "loop fault": lambda b, i: b["command_ma"].__setitem__(i % len(b["command_ma"]), 3.0),
     "position out of band": lambda b, i: b["position_deg"].__setitem__(i % len(b["position_deg"]), -90.0),
     "short column": lambda b, i: b["position_deg"].pop(),
     "missing column": lambda b, i: b.pop("t"),
@@ -64,7 +65,8 @@ def _outcome(fn):
         batches = fn()
     except ServiceError as exc:
         return ("error", type(exc).__name__, exc.items())
-    return ("ok", [(b.valve_id, b.batch_id, b.loc, b.t_s.tolist(), b.command_ma.tolist(), b.position_deg.tolist())
+    return ("ok", [(b.valve_id, b.batch_id, b.loc, b.t_s.tolist(), b.command_ma.tolist(), b.position_deg.tolist(),
+                    None if b.in_loop_band is None else b.in_loop_band.tolist())
                    for b in batches])
 
 
@@ -99,7 +101,7 @@ def test_each_problem_is_reported_like_batch_by_batch(name, where):
     raw = orjson.dumps(body)
     got, expected = _outcome(lambda: parse_fleet_batches(raw, LIMITS)), _outcome(lambda: _reference(raw))
     assert got == expected
-    assert (got[0] == "ok") == (name == "none")
+    assert (got[0] == "ok") == (name in ("none", "loop fault"))  # a loop fault is accepted, masked
 
 
 def test_fleet_batches_are_separate_arrays_of_the_right_lengths():
@@ -232,3 +234,53 @@ def test_a_reused_parser_leaves_the_batches_it_parsed_before_intact():
     for thread in threads:
         thread.join()
     assert results == [True] * 5
+
+
+def _gate_reference(t, u, y, limits: TelemetryLimits) -> int:
+    """The fast path's checks as the array expressions they were before the one-pass kernel:
+    0 fails, 1 passes with every command in the loop band, 2 passes with loop faults."""
+    if not (np.isfinite(t).all() and np.isfinite(u).all() and np.isfinite(y).all()):
+        return 0
+    if t.max() > limits.max_t_s or not (np.diff(t) > 0).all():
+        return 0
+    if ((u < limits.command_ma_min) | (u > limits.command_ma_max)).any():
+        return 0
+    if ((y < limits.position_deg_min) | (y > limits.position_deg_max)).any():
+        return 0
+    inside = (u >= limits.loop_fault_ma_low) & (u <= limits.loop_fault_ma_high)
+    return 1 if inside.all() else 2
+
+
+def _edgy(values):
+    return st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.sampled_from(values))
+
+
+@settings(max_examples=400, deadline=None)
+@given(data=st.data(), n=st.integers(1, 12))
+def test_the_one_pass_sample_check_decides_as_the_array_checks(data, n):
+    """Every batch the kernel lets through the fast path (and whether it holds loop faults) is
+    what the array checks decide, on values at and past every limit, NaN and infinities."""
+    from app.services.telemetry_body import _samples_pass
+    lim = LIMITS
+    t = np.array(data.draw(st.lists(_edgy([0.0, -0.0, 1.0, 2.0, lim.max_t_s, np.nextafter(lim.max_t_s, np.inf)]),
+                                    min_size=n, max_size=n)))
+    if data.draw(st.booleans()):
+        t = np.sort(t)  # mostly increasing, ties and NaN included
+    u = np.array(data.draw(st.lists(_edgy([lim.command_ma_min, lim.command_ma_max, lim.loop_fault_ma_low,
+                                           lim.loop_fault_ma_high, 3.0, 12.0, 24.5, -0.1]), min_size=n, max_size=n)))
+    y = np.array(data.draw(st.lists(_edgy([lim.position_deg_min, lim.position_deg_max, 45.0, -20.5, 110.5]),
+                                    min_size=n, max_size=n)))
+    t, u, y = (np.frombuffer(a.tobytes(), dtype=np.float64) for a in (t, u, y))  # read-only, as parsed
+    got = _samples_pass(t, u, y, lim.max_t_s, lim.command_ma_min, lim.command_ma_max, lim.position_deg_min,
+                        lim.position_deg_max, lim.loop_fault_ma_low, lim.loop_fault_ma_high)
+    assert got == _gate_reference(t, u, y, lim)
+
+
+def test_a_loop_fault_body_takes_the_fast_path_with_its_mask():
+    from app.services.telemetry_body import _fast_batches
+    raw = b'{"t": [1, 2, 3], "command_ma": [4, 3.0, 21.5], "position_deg": [0, 1, 2]}'
+    fast = _fast_batches(raw, LIMITS, valve_id="v1")
+    assert fast is not None and fast[0].in_loop_band.tolist() == [True, False, False]
+    assert fast[0].loop_faults == 2
+    plain = _fast_batches(RAW["plain"], LIMITS, valve_id="v1")
+    assert plain is not None and plain[0].in_loop_band is None
