@@ -95,28 +95,34 @@ def update_usage(state: UsageState, dt_usage_s: np.ndarray, moving_s: np.ndarray
                       block_mean=float(mean), block_m2=float(m2))
 
 
-def _close_blocks(cum_u: np.ndarray, cum_num: np.ndarray, cum_den: np.ndarray, block_s: float, blocks: int,
-                  mean: float, m2: float) -> tuple[int, float, float, float, float, float]:
+@njit(cache=True, nogil=True)
+def _close_blocks(cum_u, cum_num, cum_den, block_s, blocks, mean, m2):
     """Close the blocks that the running sums (from the open block's start) complete: each
     block's ratio num/den goes into a Welford mean and sum of squares. Blocks close when their
-    usage time ``cum_u`` reaches ``block_s``; a sample goes to the block it ends in.
+    usage time ``cum_u`` (nondecreasing) reaches ``block_s``; a sample goes to the block it
+    ends in.
 
-    Returns (blocks, mean, m2, and the sums u, num, den where the open block starts).
+    Returns (blocks, mean, m2, and the sums u, num, den where the open block starts). One scan:
+    the first sample at or past each block's edge is where a binary search (np.searchsorted of
+    cum_u - start) would find it, as the array form this replaced did.
     """
     start_u = start_n = start_d = 0.0
     # a microsecond of slack so that sums of sample periods land on block boundaries the
     # same way however the samples were batched
     edge = block_s - 1e-6
-    while cum_u.size and cum_u[-1] - start_u >= edge:
-        idx = int(np.searchsorted(cum_u - start_u, edge))
-        den = cum_den[idx] - start_d
+    n = cum_u.shape[0]
+    j = 0
+    while n and cum_u[n - 1] - start_u >= edge:
+        while cum_u[j] - start_u < edge:
+            j += 1
+        den = cum_den[j] - start_d
         if den > 0.0:
-            ratio = (cum_num[idx] - start_n) / den
+            ratio = (cum_num[j] - start_n) / den
             blocks += 1
             delta = ratio - mean
             mean += delta / blocks
             m2 += delta * (ratio - mean)
-        start_u, start_n, start_d = cum_u[idx], cum_num[idx], cum_den[idx]
+        start_u, start_n, start_d = cum_u[j], cum_num[j], cum_den[j]
     return blocks, mean, m2, start_u, start_n, start_d
 
 
@@ -219,7 +225,8 @@ def _growth_pass(dt, g, e, usage0, used, total_e0, total_g0, power, out):
         cg += gi
         ce += ei
         run_u[i], run_g[i], run_e[i] = cu, cg, ce
-        weight = ((usage0 + cu) / used) ** power
+        ratio = (usage0 + cu) / used
+        weight = ratio * ratio if power == 2.0 else ratio**power  # the default power: no pow call
         out[0] += gi * weight
         out[1] += ei * weight
         if dt[i] > 0.0:  # the curve's points: one per usage sample (gaps add none)

@@ -200,9 +200,44 @@ def _current_share_reference(state: GrowthState, min_growth: float, independent_
     return ShareNow(share=share, log_var=resid_var * spread * n / independent / (share * share))
 
 
+def _close_blocks_reference(cum_u, cum_num, cum_den, block_s, blocks, mean, m2):
+    """``_close_blocks`` as it was, in numpy: np.searchsorted for each block's end."""
+    start_u = start_n = start_d = 0.0
+    edge = block_s - 1e-6
+    while cum_u.size and cum_u[-1] - start_u >= edge:
+        idx = int(np.searchsorted(cum_u - start_u, edge))
+        den = cum_den[idx] - start_d
+        if den > 0.0:
+            ratio = (cum_num[idx] - start_n) / den
+            blocks += 1
+            delta = ratio - mean
+            mean += delta / blocks
+            m2 += delta * (ratio - mean)
+        start_u, start_n, start_d = cum_u[idx], cum_num[idx], cum_den[idx]
+    return blocks, mean, m2, start_u, start_n, start_d
+
+
+@settings(max_examples=300, deadline=None)
+@given(n=st.integers(0, 400), gap=st.floats(0.0, 0.6), seed=st.integers(0, 10_000), block_s=st.floats(0.05, 60.0),
+       start=st.floats(0.0, 60.0), blocks=st.integers(0, 50), mean=st.floats(-1.0, 1.0), m2=st.floats(0.0, 5.0))
+def test_close_blocks_equals_its_numpy_reference_bit_for_bit(n, gap, seed, block_s, start, blocks, mean, m2):
+    """The compiled scan closes the same blocks at the same samples as the searchsorted form,
+    with sample times that land exactly on block edges, zero-time samples and zero denominators."""
+    from prognostics.usage import _close_blocks
+    rng = np.random.default_rng(seed)
+    dt = np.where(rng.uniform(size=n) < gap, 0.0, rng.choice([0.05, 0.1, 0.5, rng.uniform(0.01, 1.0)], size=n))
+    cum_u = start + np.cumsum(dt)
+    cum_num = np.cumsum(rng.uniform(0.0, 1.0, size=n) * dt)
+    cum_den = np.cumsum(np.where(rng.uniform(size=n) < 0.2, 0.0, dt))
+    got = _close_blocks(cum_u, cum_num, cum_den, block_s, blocks, mean, m2)
+    want = _close_blocks_reference(cum_u, cum_num, cum_den, block_s, blocks, mean, m2)
+    assert got[0] == want[0] and type(got[0]) is int
+    assert [float(v).hex() for v in got[1:]] == [float(v).hex() for v in want[1:]]
+
+
 def _update_growth_reference(state: GrowthState, dt_usage_s, growth, exposure) -> GrowthState:
     """``update_growth`` as it was, each sum turned into a Python float one by one."""
-    from prognostics.usage import _close_blocks, _growth_pass
+    from prognostics.usage import _growth_pass
     dt = np.asarray(dt_usage_s, dtype=np.float64)
     g = np.asarray(growth, dtype=np.float64)
     e = np.asarray(exposure, dtype=np.float64)
@@ -216,8 +251,8 @@ def _update_growth_reference(state: GrowthState, dt_usage_s, growth, exposure) -
     cum_u = state.block_usage_s + run_u
     cum_g = state.block_growth + run_g
     cum_e = state.block_exposure + run_e
-    blocks, mean, m2, su, sg, se = _close_blocks(cum_u, cum_g, cum_e, GROWTH_BLOCK_S, state.blocks,
-                                                 state.block_mean, state.block_m2)
+    blocks, mean, m2, su, sg, se = _close_blocks_reference(cum_u, cum_g, cum_e, GROWTH_BLOCK_S, state.blocks,
+                                                           state.block_mean, state.block_m2)
     keep = (state.usage_s / used) ** RECENCY_POWER
     wg, we, sum_g, sum_e, n, sx, sxx, sx3, sx4, sy, sxy, sxxy, syy = (float(v) for v in sums)
     return GrowthState(growth=state.growth * keep + wg, exposure=state.exposure * keep + we,
@@ -256,13 +291,12 @@ def test_growth_update_and_current_share_equal_their_references_bit_for_bit(n, b
 
 def _update_usage_reference(state: UsageState, dt_usage_s, moving_s, block_s: float) -> UsageState:
     """``update_usage`` as it was, through np.cumsum and ndarray.sum()."""
-    from prognostics.usage import _close_blocks
     dt = np.asarray(dt_usage_s, dtype=np.float64)
     mv = np.asarray(moving_s, dtype=np.float64)
     cum_u = state.block_usage_s + np.cumsum(dt)
     cum_m = state.block_moving_s + np.cumsum(mv)
-    blocks, mean, m2, start_u, start_m, _ = _close_blocks(cum_u, cum_m, cum_u, block_s, state.blocks,
-                                                          state.block_mean, state.block_m2)
+    blocks, mean, m2, start_u, start_m, _ = _close_blocks_reference(cum_u, cum_m, cum_u, block_s, state.blocks,
+                                                                    state.block_mean, state.block_m2)
     rest_u = (cum_u[-1] - start_u) if cum_u.size else state.block_usage_s
     rest_m = (cum_m[-1] - start_m) if cum_m.size else state.block_moving_s
     return UsageState(usage_s=state.usage_s + float(dt.sum()), moving_s=state.moving_s + float(mv.sum()),
@@ -282,3 +316,28 @@ def test_update_usage_equals_its_reference_bit_for_bit(sizes, gap, seed, block_s
         state = update_usage(state, dt, mv, block_s)
         ref = _update_usage_reference(ref, dt, mv, block_s)
         assert repr(state) == repr(ref)
+
+
+@settings(max_examples=100, deadline=None)
+@given(n=st.integers(1, 300), seed=st.integers(0, 10_000), usage0=st.floats(0.0, 1e5), power=st.sampled_from([2.0, 1.5]))
+def test_growth_pass_recency_sums_equal_the_power_law_summed_in_python(n, seed, usage0, power):
+    """The recency weights (u / U)^power of ``_growth_pass`` (a product for the default power 2,
+    pow otherwise) sum to the Python sums of the same weights within 1e-14."""
+    from prognostics.usage import _growth_pass
+    rng = np.random.default_rng(seed)
+    dt = np.where(rng.uniform(size=n) < 0.2, 0.0, 0.1)
+    g, e = rng.uniform(0.0, 1e-4, n), rng.uniform(0.0, 2e-4, n)
+    used = usage0 + float(dt.sum())
+    if used <= 0.0:
+        return
+    out = np.empty(13)
+    _growth_pass(dt, g, e, usage0, used, 0.0, 0.0, power, out)
+    cu, wg, we = 0.0, 0.0, 0.0
+    for i in range(n):
+        cu += dt[i]
+        gi, ei = (0.0, 0.0) if usage0 <= 0.0 and cu <= 0.0 else (g[i], e[i])
+        weight = ((usage0 + cu) / used) ** power
+        wg += gi * weight
+        we += ei * weight
+    assert out[0] == pytest.approx(wg, rel=1e-14, abs=0.0)
+    assert out[1] == pytest.approx(we, rel=1e-14, abs=0.0)
