@@ -21,6 +21,11 @@ from prognostics.valve import ValveParams
 
 ALPHA = 0.25
 WINDOW = (0.25, 0.9)
+# errors a life's calibrated band share is simulated on: longer records are thinned evenly to this
+# many (an eigendecomposition of their correlation, cubic in the count)
+BAND_SHARE_POINTS = 400
+# a type's 90% coverage is in the target band inside these
+COVERAGE_BAND = (0.85, 0.95)
 
 
 @dataclass(frozen=True, slots=True)
@@ -54,6 +59,15 @@ class ScenarioResult:
     metrics: dict
 
 
+def _half_width_errors(trace: PredictionTrace, rul_true: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Each prediction's error (truth - median) in units of its half-width on the truth's side."""
+    t, mid = rul_true[mask], trace.rul_p50[mask]
+    half = np.where(t >= mid, trace.rul_p95[mask] - mid, mid - trace.rul_p05[mask])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = (t - mid) / half
+    return z[np.isfinite(z)]
+
+
 def _score(trace: PredictionTrace, rul_true: np.ndarray, eol_true: float) -> dict:
     mask = metrics.lambda_window(trace.usage_s, eol_true, *WINDOW)
     ok = metrics.within_alpha(trace.rul_mean, rul_true, ALPHA)
@@ -63,6 +77,7 @@ def _score(trace: PredictionTrace, rul_true: np.ndarray, eol_true: float) -> dic
     flagged = trace.converged & upto
     flagged_at = float(trace.usage_s[np.flatnonzero(trace.converged)[0]]) if trace.converged.any() else float("inf")
     rel_error = (trace.rul_mean[mask] - rul_true[mask]) / rul_true[mask]
+    errors = _half_width_errors(trace, rul_true, mask)
     return {
         "steadiness90": float(np.percentile(steady, 90)) if steady.size else float("nan"),
         "convergence_fraction": conv / eol_true,
@@ -72,6 +87,12 @@ def _score(trace: PredictionTrace, rul_true: np.ndarray, eol_true: float) -> dic
         "converged_flag_fraction": flagged_at / eol_true,
         "in_alpha": float(np.mean(ok[mask])),
         "coverage90": metrics.interval_coverage(trace.rul_p05[mask], trace.rul_p95[mask], rul_true[mask]),
+        # the interval scale this life needed for 90% coverage, and how many independent errors
+        # its coverage rests on (docs/envelope.md: why per-life coverage scatters)
+        "interval_scale_needed90": metrics.interval_scale_needed(
+            trace.rul_p05[mask], trace.rul_p50[mask], trace.rul_p95[mask], rul_true[mask]),
+        "independent_errors": metrics.independent_errors(errors),
+        "calibrated_band_share": metrics.calibrated_band_share(errors[::max(1, -(-errors.size // BAND_SHARE_POINTS))]),
         "early_miss90": metrics.early_miss(trace.rul_p05[mask], rul_true[mask]),
         "rel_width90": metrics.relative_width(trace.rul_p05[mask], trace.rul_p95[mask], rul_true[mask]),
         "convergence_s": conv,
@@ -180,10 +201,12 @@ def evaluate(params: ValveParams | None = None, tuning: FilterTuning | None = No
 # figures summarised over a family: (key, which end is the worst)
 FAMILY_FIGURES = (("in_alpha", "min"), ("coverage90", "extreme"), ("early_miss90", "max"),
                   ("rel_width90", "max"), ("steadiness90", "max"), ("convergence_fraction", "max"),
-                  ("converged_in_alpha", "min"), ("error_median", "size"), ("abs_error90", "max"))
+                  ("converged_in_alpha", "min"), ("error_median", "size"), ("abs_error90", "max"),
+                  ("interval_scale_needed90", "ratio"), ("independent_errors", "min"))
 # a type's row: the figures, when the converged flag came up, and what the figures are measured on
 _TYPE_KEYS = ("in_alpha", "coverage90", "early_miss90", "rel_width90", "steadiness90", "convergence_fraction",
-              "converged_in_alpha", "converged_flag_fraction", "error_median", "abs_error90", "eol_true_s",
+              "converged_in_alpha", "converged_flag_fraction", "error_median", "abs_error90",
+              "interval_scale_needed90", "independent_errors", "calibrated_band_share", "eol_true_s",
               "true_moving_fraction", "estimated_moving_fraction", "realtime_factor")
 # the paper's eq. 26 has no converged flag of its own
 _PAPER_KEYS = tuple(k for k, _ in FAMILY_FIGURES if k != "converged_in_alpha")
@@ -204,8 +227,14 @@ class FamilyEvaluation:
             m = r.metrics
             rows.append({**vt.describe(), **{k: m[k] for k in _TYPE_KEYS},
                          "paper": {k: m["paper"][k] for k in _PAPER_KEYS}})
+        cover = [r["coverage90"] for r in rows]
+        band = {"types": len(rows),
+                "in_band": sum(COVERAGE_BAND[0] <= c <= COVERAGE_BAND[1] for c in cover),
+                "above": sum(c > COVERAGE_BAND[1] for c in cover), "below": sum(c < COVERAGE_BAND[0] for c in cover),
+                # how many a calibrated forecaster whose errors persist like these would put there
+                "calibrated_in_band": float(sum(r["calibrated_band_share"] for r in rows))}
         return {"seed": self.seed, "types": rows, "worst": _aggregate(rows, worst=True),
-                "median": _aggregate(rows, worst=False)}
+                "median": _aggregate(rows, worst=False), "coverage_band": band}
 
 
 def _aggregate(rows: list[dict], *, worst: bool) -> dict:
@@ -222,6 +251,8 @@ def _aggregate(rows: list[dict], *, worst: bool) -> dict:
                 target[key] = float(vals[np.argmax(np.abs(vals - 0.9))])
             elif end == "size":  # a bias is worst where it is furthest from 0
                 target[key] = float(vals[np.argmax(np.abs(vals))])
+            elif end == "ratio":  # a scale is worst where it is furthest from 1, either way
+                target[key] = float(vals[np.argmax(np.abs(np.log(np.maximum(vals, 1e-300))))])
             else:
                 target[key] = float(vals.min() if end == "min" else vals.max())
     return out

@@ -68,3 +68,82 @@ def steadiness(t_pred: np.ndarray, rul_pred: np.ndarray, rul_true: np.ndarray) -
     rul_pred = np.asarray(rul_pred, dtype=np.float64)
     expected = rul_pred[:-1] - np.diff(t_pred)
     return np.abs(rul_pred[1:] - expected) / np.asarray(rul_true, dtype=np.float64)[1:]
+
+
+def interval_scale_needed(lo: np.ndarray, mid: np.ndarray, hi: np.ndarray, truth: np.ndarray,
+                          level: float = 0.9) -> float:
+    """The factor on every interval's two half-widths about its median that would have made the
+    intervals cover the truth for ``level`` of the predictions: the ``level`` quantile of each
+    prediction's distance to the truth over its half-width on the truth's side. 1 is calibrated;
+    0.5 says the intervals were twice as wide as the errors needed. inf where a half-width is 0
+    and the truth lies off it."""
+    lo, mid, hi, truth = (np.asarray(a, dtype=np.float64) for a in (lo, mid, hi, truth))
+    above = truth >= mid
+    gap = np.where(above, truth - mid, mid - truth)
+    half = np.where(above, hi - mid, mid - lo)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = np.where(gap > 0.0, gap / half, 0.0)
+    k = np.sort(np.where(np.isnan(k), np.inf, k))
+    if not k.size:
+        return float("nan")
+    pos = level * (k.size - 1)  # numpy's default (linear) quantile, inf where it reaches an inf
+    below, above = k[int(np.floor(pos))], k[int(np.ceil(pos))]
+    return float(above) if not np.isfinite(above) else float(below + (pos - np.floor(pos)) * (above - below))
+
+
+def independent_errors(errors: np.ndarray) -> float:
+    """How many independent errors a sequence of consecutive prediction errors holds: its length
+    over 1 + 2 * (its sample autocorrelations up to the first lag at which they are no longer
+    positive). A 90% interval's coverage over one life is a mean over these, not over every
+    prediction: with n of them, a calibrated interval's coverage on one life scatters by about
+    sqrt(0.09 / n)."""
+    e = np.asarray(errors, dtype=np.float64)
+    n = e.size
+    if n < 3:
+        return float(n)
+    d = e - e.mean()
+    power = float(np.dot(d, d))
+    if power <= 0.0:
+        return 1.0
+    total = 0.0
+    for lag in range(1, n - 1):
+        rho = float(np.dot(d[:-lag], d[lag:])) / power
+        if rho <= 0.0:
+            break
+        total += rho
+    return float(n / (1.0 + 2.0 * total))
+
+
+Z90 = 1.6448536269514722  # a 90% interval's half-width in standard deviations of a normal
+
+
+def calibrated_band_share(errors: np.ndarray, band: tuple[float, float] = (0.85, 0.95), *, draws: int = 400,
+                          seed: int = 0) -> float:
+    """The share of lives whose 90% coverage would fall inside ``band`` for a calibrated
+    forecaster whose errors persist like ``errors`` (one life's consecutive errors): Gaussian
+    sequences as long, with their sample autocorrelation up to its first non-positive lag (zero
+    beyond), each covered where |e| <= Z90. How far per-life coverage can be held to a band
+    depends on how few independent errors a life holds (``independent_errors``), not only on
+    the intervals' calibration."""
+    e = np.asarray(errors, dtype=np.float64)
+    n = e.size
+    if n == 0:
+        return float("nan")
+    d = e - e.mean()
+    power = float(np.dot(d, d))
+    rho = np.zeros(n)
+    rho[0] = 1.0
+    if power > 0.0:
+        for lag in range(1, n):
+            r = float(np.dot(d[:-lag], d[lag:])) / power
+            if r <= 0.0:
+                break
+            rho[lag] = r
+    else:
+        rho[:] = 1.0
+    lags = np.abs(np.subtract.outer(np.arange(n), np.arange(n)))
+    values, vectors = np.linalg.eigh(rho[lags])
+    root = vectors * np.sqrt(np.clip(values, 0.0, None))  # the truncated sequence need not be positive definite
+    sims = root @ np.random.default_rng(seed).standard_normal((n, draws))
+    coverage = np.mean(np.abs(sims) <= Z90, axis=0)
+    return float(np.mean((coverage >= band[0]) & (coverage <= band[1])))

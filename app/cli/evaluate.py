@@ -42,9 +42,15 @@ def _share_of_life(v) -> str:
 def family_table(summary: dict, seed: int) -> Table:
     """The family evaluation as a table that fits the console's width: cells wrap in narrow
     terminals instead of running past the edge."""
-    table = Table(title=f"valve family {seed} (alpha = 0.25, window 25-90% of EOL; paper's eq. 26 in brackets)")
+    band = summary.get("coverage_band")
+    caption = None if band is None else (
+        f"90% coverage inside 85-95%: {band['in_band']} of {band['types']} types ({band['above']} above, "
+        f"{band['below']} below); a calibrated forecaster whose errors persist like these: "
+        f"{band['calibrated_in_band']:.1f} of {band['types']} (docs/envelope.md)")
+    table = Table(title=f"valve family {seed} (alpha = 0.25, window 25-90% of EOL; paper's eq. 26 in brackets)",
+                  caption=caption)
     for col in ("type", "wear", "f_m", "dt s", "rad/s", "EOL h", "in_alpha", "cover90", "< p05", "width",
-                "steady90", "bias", "|err| p90", "conv.", "conv. in_alpha"):
+                "scale needed", "steady90", "bias", "|err| p90", "conv.", "conv. in_alpha"):
         table.add_column(col, justify="right", overflow="fold")
     for r in summary["types"]:
         p = r["paper"]
@@ -53,6 +59,7 @@ def family_table(summary: dict, seed: int) -> Table:
                       f"{_fmt(r['in_alpha'])} [{_fmt(p['in_alpha'])}]",
                       f"{_fmt(r['coverage90'])} [{_fmt(p['coverage90'])}]",
                       f"{_fmt(r['early_miss90'])} [{_fmt(p['early_miss90'])}]", _fmt(r["rel_width90"]),
+                      _fmt(r.get("interval_scale_needed90"), ".2f"),
                       f"{_fmt(r['steadiness90'])} [{_fmt(p['steadiness90'])}]",
                       f"{_fmt(r['error_median'], '+.3f')} [{_fmt(p['error_median'], '+.3f')}]",
                       f"{_fmt(r['abs_error90'])} [{_fmt(p['abs_error90'])}]",
@@ -63,7 +70,7 @@ def family_table(summary: dict, seed: int) -> Table:
         table.add_row(label, "", "", "", "", "", f"{_fmt(agg.get('in_alpha'))} [{_fmt(agg['paper'].get('in_alpha'))}]",
                       f"{_fmt(agg.get('coverage90'))} [{_fmt(agg['paper'].get('coverage90'))}]",
                       f"{_fmt(agg.get('early_miss90'))} [{_fmt(agg['paper'].get('early_miss90'))}]",
-                      _fmt(agg.get("rel_width90")),
+                      _fmt(agg.get("rel_width90")), _fmt(agg.get("interval_scale_needed90"), ".2f"),
                       f"{_fmt(agg.get('steadiness90'))} [{_fmt(agg['paper'].get('steadiness90'))}]",
                       f"{_fmt(agg.get('error_median'), '+.3f')} [{_fmt(agg['paper'].get('error_median'), '+.3f')}]",
                       f"{_fmt(agg.get('abs_error90'))} [{_fmt(agg['paper'].get('abs_error90'))}]",

@@ -34,3 +34,76 @@ def test_coverage_and_width():
 def test_early_miss_counts_only_truths_below_the_lower_end():
     lo, truth = np.array([1.0, 1.0, 1.0, 1.0]), np.array([0.5, 1.0, 2.0, 0.999])
     assert metrics.early_miss(lo, truth) == 0.5  # on the lower end is inside
+
+
+def test_the_scale_needed_is_half_where_every_interval_is_twice_its_error():
+    mid = np.array([100.0, 200.0, 300.0, 400.0])
+    lo, hi = mid - np.array([10.0, 20.0, 30.0, 40.0]), mid + np.array([20.0, 40.0, 60.0, 80.0])
+    truth = np.array([95.0, 220.0, 285.0, 440.0])  # half of the half-width on each side
+    assert metrics.interval_scale_needed(lo, mid, hi, truth) == pytest.approx(0.5, rel=1e-12)
+
+
+def test_intervals_scaled_by_the_scale_needed_cover_the_level():
+    rng = np.random.default_rng(5)
+    mid = rng.uniform(100.0, 1000.0, 500)
+    lo, hi = mid - rng.uniform(1.0, 50.0, 500), mid + rng.uniform(1.0, 50.0, 500)
+    truth = mid + rng.normal(0.0, 20.0, 500)
+    k = metrics.interval_scale_needed(lo, mid, hi, truth)
+    each = np.where(truth >= mid, (truth - mid) / (hi - mid), (mid - truth) / (mid - lo))
+    assert k == pytest.approx(float(np.quantile(each, 0.9)), rel=1e-12)
+    scaled = (mid - (mid - lo) * k * (1 + 1e-12), mid + (hi - mid) * k * (1 + 1e-12))
+    assert metrics.interval_coverage(*scaled, truth) >= 0.9
+    narrower = (mid - (mid - lo) * k * 0.99, mid + (hi - mid) * k * 0.99)
+    assert metrics.interval_coverage(*narrower, truth) < 0.9
+
+
+def test_a_zero_width_interval_off_the_truth_needs_an_infinite_scale():
+    one = np.array([1.0])
+    assert metrics.interval_scale_needed(one, one, one, np.array([2.0]), level=1.0) == np.inf
+    assert metrics.interval_scale_needed(one, one, one, one, level=1.0) == 0.0
+
+
+def test_white_noise_holds_about_as_many_independent_errors_as_it_has_samples():
+    e = np.random.default_rng(0).standard_normal(20_000)
+    assert metrics.independent_errors(e) == pytest.approx(20_000, rel=0.05)
+
+
+def test_an_ar1_sequence_holds_the_textbook_number_of_independent_errors():
+    """n (1 - phi) / (1 + phi) for an AR(1) sequence with coefficient phi."""
+    rng = np.random.default_rng(1)
+    phi, n = 0.8, 40_000
+    e = np.empty(n)
+    e[0] = rng.standard_normal()
+    for i in range(1, n):
+        e[i] = phi * e[i - 1] + rng.standard_normal()
+    assert metrics.independent_errors(e) == pytest.approx(n * (1 - phi) / (1 + phi), rel=0.15)
+
+
+def test_a_constant_or_short_sequence():
+    assert metrics.independent_errors(np.full(10, 3.0)) == 1.0
+    assert metrics.independent_errors(np.array([1.0, 2.0])) == 2.0
+
+
+def test_with_independent_errors_the_band_share_is_the_binomial_one():
+    """n independent calibrated errors cover Binomial(n, 0.9) / n of a life: the share of lives
+    inside 85-95% is that distribution's mass there."""
+    from scipy import stats
+    n = 60
+    e = np.tile([1.0, -1.0], n // 2)  # negative at lag 1: no correlation kept
+    share = metrics.calibrated_band_share(e, draws=4000, seed=3)
+    p = 2 * stats.norm.sf(metrics.Z90)
+    k = np.arange(n + 1)
+    inside = (k / n >= 0.85) & (k / n <= 0.95)
+    expected = float(stats.binom.pmf(k[inside], n, 1 - p).sum())
+    assert share == pytest.approx(expected, abs=0.03)
+
+
+def test_persistent_errors_leave_few_lives_inside_the_band():
+    rng = np.random.default_rng(4)
+    e = np.empty(200)
+    e[0] = 0.0
+    for i in range(1, 200):
+        e[i] = 0.97 * e[i - 1] + rng.standard_normal()
+    assert metrics.independent_errors(e) < 10
+    assert metrics.calibrated_band_share(e) < 0.6
+    assert metrics.calibrated_band_share(rng.standard_normal(2000)) > 0.99

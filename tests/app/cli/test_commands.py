@@ -28,13 +28,17 @@ def test_family_table_fits_a_narrow_terminal():
               "error_median": -0.012, "abs_error90": 0.05}
     row = {"name": "type202-01", "wear_mode": "combined", "moving_fraction": 0.59, "sample_period_s": 0.1,
            "nominal_speed_rad_s": 1.11, "eol_true_s": 6948.0, **scores, "rel_width90": 0.23,
-           "convergence_fraction": None, "converged_in_alpha": 0.965, "paper": scores}
-    summary = {"types": [row], "worst": {**row, "paper": scores}, "median": {**row, "paper": scores}}
-    for width in (80, 190):
+           "interval_scale_needed90": 0.61, "convergence_fraction": None, "converged_in_alpha": 0.965,
+           "paper": scores}
+    summary = {"types": [row], "worst": {**row, "paper": scores}, "median": {**row, "paper": scores},
+               "coverage_band": {"types": 1, "in_band": 0, "above": 0, "below": 1, "calibrated_in_band": 0.62}}
+    for width in (80, 200):
         console = Console(width=width, record=True)
         console.print(family_table(summary, 202))
         text = console.export_text()
         assert max(len(line) for line in text.splitlines()) <= width
-        if width >= 190:  # wide enough that no cell wraps
+        if width >= 200:  # wide enough that no cell wraps
             assert "type202-0" in text and "0.960" in text and "[0.280]" in text and "never" in text
+            assert " 0.61 " in text
+            assert "inside 85-95%: 0 of 1 types (0 above, 1 below)" in text and ": 0.6 of 1" in text
             assert "0.125 [0.125]" in text
