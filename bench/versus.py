@@ -98,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--fleet-rounds", type=int, default=20)
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args(argv)
-    if not (args.other / "app" / "cli").is_dir():
+    if not ((args.other / "app" / "cli").is_dir() or (args.other / "app" / "cli.py").is_file()):
         parser.error(f"{args.other} holds no app/cli: give a checkout of valve-health")
     if min(args.single_rounds, args.per_round, args.fleet_rounds) < 1:
         parser.error("--single-rounds, --per-round and --fleet-rounds must be at least 1")
