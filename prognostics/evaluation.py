@@ -62,9 +62,7 @@ class ScenarioResult:
 def _half_width_errors(trace: PredictionTrace, rul_true: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """Each prediction's error (truth - median) in units of its half-width on the truth's side."""
     t, mid = rul_true[mask], trace.rul_p50[mask]
-    half = np.where(t >= mid, trace.rul_p95[mask] - mid, mid - trace.rul_p05[mask])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        z = (t - mid) / half
+    z = np.sign(t - mid) * metrics.half_width_ratios(trace.rul_p05[mask], mid, trace.rul_p95[mask], t)
     return z[np.isfinite(z)]
 
 

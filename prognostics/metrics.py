@@ -70,25 +70,38 @@ def steadiness(t_pred: np.ndarray, rul_pred: np.ndarray, rul_true: np.ndarray) -
     return np.abs(rul_pred[1:] - expected) / np.asarray(rul_true, dtype=np.float64)[1:]
 
 
-def interval_scale_needed(lo: np.ndarray, mid: np.ndarray, hi: np.ndarray, truth: np.ndarray,
-                          level: float = 0.9) -> float:
-    """The factor on every interval's two half-widths about its median that would have made the
-    intervals cover the truth for ``level`` of the predictions: the ``level`` quantile of each
-    prediction's distance to the truth over its half-width on the truth's side. 1 is calibrated;
-    0.5 says the intervals were twice as wide as the errors needed. inf where a half-width is 0
-    and the truth lies off it."""
+def half_width_ratios(lo: np.ndarray, mid: np.ndarray, hi: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """Each prediction's distance from its median to the truth over its interval's half-width on
+    the truth's side, shape (n,): at most 1 where the interval holds the truth. 0 on the median;
+    inf where the truth lies off the median and that half-width is zero or not a number (an
+    unbounded median)."""
     lo, mid, hi, truth = (np.asarray(a, dtype=np.float64) for a in (lo, mid, hi, truth))
     above = truth >= mid
     gap = np.where(above, truth - mid, mid - truth)
     half = np.where(above, hi - mid, mid - lo)
     with np.errstate(divide="ignore", invalid="ignore"):
         k = np.where(gap > 0.0, gap / half, 0.0)
-    k = np.sort(np.where(np.isnan(k), np.inf, k))
+    return np.where(np.isnan(k) | (k < 0.0), np.inf, k)
+
+
+def quantile_or_inf(values: np.ndarray, level: float) -> float:
+    """numpy's default (linear) quantile of ``values`` (no NaN), inf where it reaches an inf
+    (numpy's interpolation would give NaN there); NaN for no values."""
+    k = np.sort(np.asarray(values, dtype=np.float64))
     if not k.size:
         return float("nan")
-    pos = level * (k.size - 1)  # numpy's default (linear) quantile, inf where it reaches an inf
+    pos = level * (k.size - 1)
     below, above = k[int(np.floor(pos))], k[int(np.ceil(pos))]
     return float(above) if not np.isfinite(above) else float(below + (pos - np.floor(pos)) * (above - below))
+
+
+def interval_scale_needed(lo: np.ndarray, mid: np.ndarray, hi: np.ndarray, truth: np.ndarray,
+                          level: float = 0.9) -> float:
+    """The factor on every interval's two half-widths about its median that would have made the
+    intervals cover the truth for ``level`` of the predictions (the ``level`` quantile of
+    ``half_width_ratios``). 1 is calibrated; 0.5 says the intervals were twice as wide as the
+    errors needed."""
+    return quantile_or_inf(half_width_ratios(lo, mid, hi, truth), level)
 
 
 def independent_errors(errors: np.ndarray) -> float:

@@ -15,6 +15,11 @@ class Scores(BaseModel):
     early_miss90: float | None = Field(description="share of predictions whose valve reached end of life before "
                                                    "their p05: the miss a plan built on the interval does not "
                                                    "survive (5% for calibrated intervals)")
+    interval_scale_needed90: float | None = Field(
+        description="the factor on the p05-p95 half-widths about the p50 that would have made 90% of the "
+                    "intervals contain the true RUL: below 1 they were wider than the errors needed, above 1 "
+                    "narrower; the model's interval_scale times it about calibrates these lives. null "
+                    "without predictions, or where no finite factor would (over 10% unbounded)")
 
 
 class ModelScores(Scores):

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from prognostics.metrics import lambda_window, relative_accuracy, within_alpha
+from prognostics.metrics import half_width_ratios, lambda_window, quantile_or_inf, relative_accuracy, within_alpha
 
 from app.db.engine import Database
 from app.repositories import maintenance as maintenance_repo
@@ -37,6 +37,8 @@ class Scores:
     accuracy: list[float] = field(default_factory=list)  # finite predictions only
     covered: list[bool] = field(default_factory=list)
     early: list[bool] = field(default_factory=list)  # the true RUL below the p05
+    # distance to the truth over the interval's half-width on its side (prognostics.metrics)
+    half_width_ratios: list[float] = field(default_factory=list)
     unbounded: int = 0
     lives: int = 0
 
@@ -45,6 +47,7 @@ class Scores:
         self.accuracy += other.accuracy
         self.covered += other.covered
         self.early += other.early
+        self.half_width_ratios += other.half_width_ratios
         self.unbounded += other.unbounded
         self.lives += other.lives
 
@@ -54,7 +57,17 @@ class Scores:
                 "in_alpha": float(np.mean(self.in_alpha)) if n else None,
                 "relative_accuracy": float(np.mean(self.accuracy)) if self.accuracy else None,
                 "coverage90": float(np.mean(self.covered)) if n else None,
-                "early_miss90": float(np.mean(self.early)) if n else None}
+                "early_miss90": float(np.mean(self.early)) if n else None,
+                "interval_scale_needed90": _scale_needed(self.half_width_ratios)}
+
+
+def _scale_needed(ratios: list[float]) -> float | None:
+    """The factor on the p05-p95 half-widths about the p50 that would have made 90% of the
+    intervals contain the truth; None without predictions or where no finite factor would."""
+    if not ratios:
+        return None
+    k = quantile_or_inf(np.array(ratios), 0.9)
+    return k if np.isfinite(k) else None
 
 
 def score_life(predictions: list[tuple[float, dict[str, Any]]], eol_usage_s: float) -> Scores:
@@ -76,6 +89,8 @@ def score_life(predictions: list[tuple[float, dict[str, Any]]], eol_usage_s: flo
     scores.accuracy = relative_accuracy(point[finite], truth[finite]).tolist()
     scores.covered = ((lo <= truth) & (truth <= hi)).tolist()
     scores.early = (truth < lo).tolist()  # an unbounded p05 too: the valve wore out before it
+    mid = np.array([_value(r.get("p50")) for r in ruls])
+    scores.half_width_ratios = half_width_ratios(lo, mid, hi, truth).tolist()
     scores.unbounded = int((~finite).sum())
     return scores
 

@@ -212,6 +212,9 @@ def test_scorecard_and_lives_on_the_dashboard(page, server, telemetry, screensho
     assert fleet_row.nth(4).inner_text() == f"{round(card['fleet']['in_alpha'] * 100)}%"
     early = page.locator("#scorecard tr.fleet td[data-col=early_miss]").inner_text()
     assert early == f"{math.floor(card['fleet']['early_miss90'] * 100 + 0.5)}%"  # Math.round's half up
+    needed = card["fleet"]["interval_scale_needed90"]
+    cell = page.locator("#scorecard tr.fleet td[data-col=scale_needed]").inner_text()
+    assert cell == ("–" if needed is None else f"{needed:.2f}" if needed < 10 else f"{needed:.1f}")  # format.js num
     assert page.locator("#scorecard tr[data-model=m1]").count() == 1
     assert page.locator("tr[data-valve-id=a1] [data-life]").inner_text().strip() == "life 2"
     assert page.locator("tr[data-valve-id=a1]").get_attribute("data-status") == "no_data"

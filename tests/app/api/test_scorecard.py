@@ -38,6 +38,22 @@ def test_score_life_counts_the_window_only():
     assert s.early == [k % 2 == 1 for k in range(5, 19)]  # the 50%-high ones: the truth below their p05
     assert sum(s.accuracy) / 14 == pytest.approx((7 * 0.9 + 7 * 0.5) / 14)
     assert s.unbounded == 0
+    # the good ones lie a third of their lower half-width from the p50, the others 2.5 of it
+    assert s.half_width_ratios == pytest.approx([1 / 3 if k % 2 == 0 else 2.5 for k in range(5, 19)])
+    assert s.view()["interval_scale_needed90"] == pytest.approx(2.5)
+    assert score_life(_life(1), EOL).view()["interval_scale_needed90"] == pytest.approx(1 / 3)
+
+
+def test_the_scale_needed_is_the_90th_percentile_of_the_ratios():
+    """Ten predictions whose truth lies 0.1, 0.2, ..., 1.0 of the upper half-width above the p50:
+    the 90% quantile of those is 0.91 (numpy's linear one), and intervals scaled by it hold 9."""
+    preds = [(30.0 + k, {"mean": 50.0, "p05": 40.0, "p50": 50.0, "p95": 60.0}) for k in range(10)]
+    truths = [EOL - u for u, _ in preds]
+    for (u, r), truth, frac in zip(preds, truths, [0.1 * (k + 1) for k in range(10)]):
+        r["p50"] = r["mean"] = truth - frac * 10.0
+        r["p05"], r["p95"] = r["p50"] - 10.0, r["p50"] + 10.0
+    s = score_life(preds, EOL)
+    assert s.view()["interval_scale_needed90"] == pytest.approx(0.91)
 
 
 def test_unbounded_predictions_are_misses_left_out_of_accuracy():
@@ -49,6 +65,8 @@ def test_unbounded_predictions_are_misses_left_out_of_accuracy():
     assert s.covered == [True, False, True]  # [40, unbounded] contains 50; [unbounded] does not
     assert s.early == [False, True, False]  # an unbounded p05: the valve wore out before it
     assert s.accuracy == [1.0] and s.unbounded == 2
+    assert s.half_width_ratios[:2] == [math.inf, math.inf]  # an unbounded p50: no finite scale centres on it
+    assert s.view()["interval_scale_needed90"] is None
 
 
 def test_a_valve_outliving_its_interval_is_not_an_early_miss():
@@ -91,7 +109,7 @@ def test_scorecard_per_life_valve_model_and_fleet(client, db):
         "valve_id": "v1", "life": 1, "model_id": "m1", "site": "north", "eol_usage_s": EOL,
         "eol_source": "failed", "ended_by": "replaced", "lives": 1, "predictions": 14, "unbounded": 0,
         "in_alpha": 0.5, "relative_accuracy": pytest.approx(0.7), "coverage90": 0.5,
-        "early_miss90": 0.5}
+        "early_miss90": 0.5, "interval_scale_needed90": pytest.approx(2.5)}
     assert lives[("v3", 1)]["in_alpha"] == pytest.approx(2 / 14)
     models = {m["model_id"]: m for m in card["models"]}
     assert (models["m1"]["valves"], models["m1"]["lives"], models["m1"]["predictions"]) == (2, 2, 28)
@@ -102,11 +120,14 @@ def test_scorecard_per_life_valve_model_and_fleet(client, db):
     assert card["fleet"]["relative_accuracy"] == pytest.approx((23 * 0.9 + 19 * 0.5) / 42)
     assert math.isclose(card["fleet"]["coverage90"], 23 / 42)
     assert math.isclose(card["fleet"]["early_miss90"], 19 / 42)
+    assert card["fleet"]["interval_scale_needed90"] == pytest.approx(2.5)
+    assert [v["interval_scale_needed90"] for v in card["valves"]] == [pytest.approx(2.5), pytest.approx(1 / 3),
+                                                                      pytest.approx(2.5)]
 
 
 def test_empty_scorecard(client):
     card = client.get(f"{API}/scorecard").json()
     assert card["fleet"] == {"lives": 0, "predictions": 0, "unbounded": 0, "in_alpha": None,
                              "relative_accuracy": None, "coverage90": None,
-                             "early_miss90": None}
+                             "early_miss90": None, "interval_scale_needed90": None}
     assert card["lives"] == card["valves"] == card["models"] == []

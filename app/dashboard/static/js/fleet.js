@@ -221,7 +221,8 @@ function scoreRow(name, s, valvesCell, className = null) {
     el("td", { class: "num" }, String(s.predictions)), el("td", { class: "num", dataset: { col: "in_alpha" } }, pct(s.in_alpha)),
     el("td", { class: "num" }, num(s.relative_accuracy, 2)),
     el("td", { class: "num", dataset: { col: "coverage" } }, pct(s.coverage90)),
-    el("td", { class: "num", dataset: { col: "early_miss" } }, pct(s.early_miss90)));
+    el("td", { class: "num", dataset: { col: "early_miss" } }, pct(s.early_miss90)),
+    el("td", { class: "num", dataset: { col: "scale_needed" } }, num(s.interval_scale_needed90, 2)));
 }
 
 async function loadScorecard() {
