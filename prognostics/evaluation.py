@@ -5,6 +5,7 @@ against the simulator's ground truth.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -90,7 +91,7 @@ def _score(trace: PredictionTrace, rul_true: np.ndarray, eol_true: float) -> dic
         "interval_scale_needed90": metrics.interval_scale_needed(
             trace.rul_p05[mask], trace.rul_p50[mask], trace.rul_p95[mask], rul_true[mask]),
         "independent_errors": metrics.independent_errors(errors),
-        "calibrated_band_share": metrics.calibrated_band_share(errors[::max(1, -(-errors.size // BAND_SHARE_POINTS))]),
+        "calibrated_band_share": metrics.calibrated_band_share(errors[::max(1, math.ceil(errors.size / BAND_SHARE_POINTS))]),
         "early_miss90": metrics.early_miss(trace.rul_p05[mask], rul_true[mask]),
         "rel_width90": metrics.relative_width(trace.rul_p05[mask], trace.rul_p95[mask], rul_true[mask]),
         "convergence_s": conv,
