@@ -25,8 +25,6 @@ WINDOW = (0.25, 0.9)
 # errors a life's calibrated band share is simulated on: longer records are thinned evenly to this
 # many (an eigendecomposition of their correlation, cubic in the count)
 BAND_SHARE_POINTS = 400
-# a type's 90% coverage is in the target band inside these
-COVERAGE_BAND = (0.85, 0.95)
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,13 +58,6 @@ class ScenarioResult:
     metrics: dict
 
 
-def _half_width_errors(trace: PredictionTrace, rul_true: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """Each prediction's error (truth - median) in units of its half-width on the truth's side."""
-    t, mid = rul_true[mask], trace.rul_p50[mask]
-    z = np.sign(t - mid) * metrics.half_width_ratios(trace.rul_p05[mask], mid, trace.rul_p95[mask], t)
-    return z[np.isfinite(z)]
-
-
 def _score(trace: PredictionTrace, rul_true: np.ndarray, eol_true: float) -> dict:
     mask = metrics.lambda_window(trace.usage_s, eol_true, *WINDOW)
     ok = metrics.within_alpha(trace.rul_mean, rul_true, ALPHA)
@@ -76,7 +67,11 @@ def _score(trace: PredictionTrace, rul_true: np.ndarray, eol_true: float) -> dic
     flagged = trace.converged & upto
     flagged_at = float(trace.usage_s[np.flatnonzero(trace.converged)[0]]) if trace.converged.any() else float("inf")
     rel_error = (trace.rul_mean[mask] - rul_true[mask]) / rul_true[mask]
-    errors = _half_width_errors(trace, rul_true, mask)
+    # each prediction's distance to the truth in half-widths on the truth's side, once for the
+    # scale needed and, signed, for how persistent the errors are
+    t, mid = rul_true[mask], trace.rul_p50[mask]
+    ratios = metrics.half_width_ratios(trace.rul_p05[mask], mid, trace.rul_p95[mask], t)
+    errors = (np.sign(t - mid) * ratios)[np.isfinite(ratios)]
     return {
         "steadiness90": float(np.percentile(steady, 90)) if steady.size else float("nan"),
         "convergence_fraction": conv / eol_true,
@@ -88,8 +83,7 @@ def _score(trace: PredictionTrace, rul_true: np.ndarray, eol_true: float) -> dic
         "coverage90": metrics.interval_coverage(trace.rul_p05[mask], trace.rul_p95[mask], rul_true[mask]),
         # the interval scale this life needed for 90% coverage, and how many independent errors
         # its coverage rests on (docs/envelope.md: why per-life coverage scatters)
-        "interval_scale_needed90": metrics.interval_scale_needed(
-            trace.rul_p05[mask], trace.rul_p50[mask], trace.rul_p95[mask], rul_true[mask]),
+        "interval_scale_needed90": metrics.quantile_or_inf(ratios, 0.9),
         "independent_errors": metrics.independent_errors(errors),
         "calibrated_band_share": metrics.calibrated_band_share(errors[::max(1, math.ceil(errors.size / BAND_SHARE_POINTS))]),
         "early_miss90": metrics.early_miss(trace.rul_p05[mask], rul_true[mask]),
@@ -228,8 +222,8 @@ class FamilyEvaluation:
                          "paper": {k: m["paper"][k] for k in _PAPER_KEYS}})
         cover = [r["coverage90"] for r in rows]
         band = {"types": len(rows),
-                "in_band": sum(COVERAGE_BAND[0] <= c <= COVERAGE_BAND[1] for c in cover),
-                "above": sum(c > COVERAGE_BAND[1] for c in cover), "below": sum(c < COVERAGE_BAND[0] for c in cover),
+                "in_band": sum(metrics.COVERAGE_BAND[0] <= c <= metrics.COVERAGE_BAND[1] for c in cover),
+                "above": sum(c > metrics.COVERAGE_BAND[1] for c in cover), "below": sum(c < metrics.COVERAGE_BAND[0] for c in cover),
                 # how many a calibrated forecaster whose errors persist like these would put there
                 "calibrated_in_band": float(sum(r["calibrated_band_share"] for r in rows))}
         return {"seed": self.seed, "types": rows, "worst": _aggregate(rows, worst=True),

@@ -6,6 +6,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from prognostics.calibration import Z90
+
+# a type's 90% coverage is in the target band inside these (the family evaluation's figures)
+COVERAGE_BAND = (0.85, 0.95)
+
 
 def relative_accuracy(rul_pred: np.ndarray, rul_true: np.ndarray) -> np.ndarray:
     """1 - |true - predicted| / true for each prediction (true RUL > 0)."""
@@ -104,33 +109,40 @@ def interval_scale_needed(lo: np.ndarray, mid: np.ndarray, hi: np.ndarray, truth
     return quantile_or_inf(half_width_ratios(lo, mid, hi, truth), level)
 
 
-def independent_errors(errors: np.ndarray) -> float:
-    """How many independent errors a sequence of consecutive prediction errors holds: its length
-    over 1 + 2 * (its sample autocorrelations up to the first lag at which they are no longer
-    positive). A 90% interval's coverage over one life is a mean over these, not over every
-    prediction: with n of them, a calibrated interval's coverage on one life scatters by about
-    sqrt(0.09 / n)."""
+def _positive_autocorrelation(errors: np.ndarray) -> np.ndarray:
+    """Sample autocorrelation of a sequence at lags 0..n-1, kept up to the first lag at which it is
+    no longer positive and 0 beyond; every lag 1 for a constant sequence. Shape (n,), n >= 1."""
     e = np.asarray(errors, dtype=np.float64)
     n = e.size
-    if n < 3:
-        return float(n)
     d = e - e.mean()
     power = float(np.dot(d, d))
     if power <= 0.0:
-        return 1.0
-    total = 0.0
-    for lag in range(1, n - 1):
-        rho = float(np.dot(d[:-lag], d[lag:])) / power
-        if rho <= 0.0:
+        return np.ones(n)
+    rho = np.zeros(n)
+    rho[0] = 1.0
+    for lag in range(1, n):
+        r = float(np.dot(d[:-lag], d[lag:])) / power
+        if r <= 0.0:
             break
-        total += rho
-    return float(n / (1.0 + 2.0 * total))
+        rho[lag] = r
+    return rho
 
 
-Z90 = 1.6448536269514722  # a 90% interval's half-width in standard deviations of a normal
+def independent_errors(errors: np.ndarray) -> float:
+    """How many independent errors a sequence of consecutive prediction errors holds: its length
+    over 1 + 2 * (its sample autocorrelations up to the first lag at which they are no longer
+    positive); 1 for a constant sequence. A 90% interval's coverage over one life is a mean over
+    these, not over every prediction: with n of them, a calibrated interval's coverage on one
+    life scatters by about sqrt(0.09 / n)."""
+    e = np.asarray(errors, dtype=np.float64)
+    if e.size < 3:
+        return float(e.size)
+    if np.all(e == e[0]):
+        return 1.0
+    return float(e.size / (1.0 + 2.0 * sum(_positive_autocorrelation(e)[1:].tolist())))  # in lag order
 
 
-def calibrated_band_share(errors: np.ndarray, band: tuple[float, float] = (0.85, 0.95), *, draws: int = 400,
+def calibrated_band_share(errors: np.ndarray, band: tuple[float, float] = COVERAGE_BAND, *, draws: int = 400,
                           seed: int = 0) -> float:
     """The share of lives whose 90% coverage would fall inside ``band`` for a calibrated
     forecaster whose errors persist like ``errors`` (one life's consecutive errors): Gaussian
@@ -138,22 +150,10 @@ def calibrated_band_share(errors: np.ndarray, band: tuple[float, float] = (0.85,
     beyond), each covered where |e| <= Z90. How far per-life coverage can be held to a band
     depends on how few independent errors a life holds (``independent_errors``), not only on
     the intervals' calibration."""
-    e = np.asarray(errors, dtype=np.float64)
-    n = e.size
+    n = np.asarray(errors).size
     if n == 0:
         return float("nan")
-    d = e - e.mean()
-    power = float(np.dot(d, d))
-    rho = np.zeros(n)
-    rho[0] = 1.0
-    if power > 0.0:
-        for lag in range(1, n):
-            r = float(np.dot(d[:-lag], d[lag:])) / power
-            if r <= 0.0:
-                break
-            rho[lag] = r
-    else:
-        rho[:] = 1.0
+    rho = _positive_autocorrelation(errors)
     lags = np.abs(np.subtract.outer(np.arange(n), np.arange(n)))
     values, vectors = np.linalg.eigh(rho[lags])
     root = vectors * np.sqrt(np.clip(values, 0.0, None))  # the truncated sequence need not be positive definite
