@@ -106,11 +106,8 @@ class IngestResult:
 
 
 def _as_samples(name: str, values, n: int | None) -> np.ndarray:
-    a = np.ascontiguousarray(values, dtype=np.float64)
-    if a.ndim != 1:
-        raise TelemetryError(f"{name} must be one-dimensional, had shape {a.shape}", field=name, value=a.shape)
-    if n is not None and a.size != n:
-        raise TelemetryError(f"{name} has {a.size} samples, t_s has {n}", field=name, value=a.size)
+    """``values`` as a float64 array of ``n`` samples (any number where None), every one finite."""
+    a = _checked_samples(name, values, n)
     bad = np.flatnonzero(~np.isfinite(a))
     if bad.size:
         raise TelemetryError(f"{name}[{bad[0]}] must be finite, was {float(a[bad[0]])!r}", field=name,
@@ -138,7 +135,8 @@ class _Work:
 
 
 def _checked_samples(name: str, values, n: int | None) -> np.ndarray:
-    """``_as_samples`` for arrays the caller has already found finite: shape and length only."""
+    """``values`` as a one-dimensional float64 array of ``n`` samples (any number where None): the
+    form of arrays the caller has already found finite, and ``_as_samples``' first step."""
     a = np.ascontiguousarray(values, dtype=np.float64)
     if a.ndim != 1:
         raise TelemetryError(f"{name} must be one-dimensional, had shape {a.shape}", field=name, value=a.shape)
