@@ -166,7 +166,9 @@ def server(tmp_path) -> Iterator[LiveServer]:
     url = f"sqlite:///{tmp_path / 'browser.db'}"
     upgrade(url)
     with serve(create_app(Settings(database_url=url, api_keys=KEYS))) as live:
-        with httpx.Client(base_url=live.url, headers=ADMIN) as http:
+        # set-up calls, not what the tests check: httpx's 5 s default once timed out a PUT on a
+        # loaded CI host, in-process beside the previous test's Chromium
+        with httpx.Client(base_url=live.url, headers=ADMIN, timeout=30.0) as http:
             assert http.put(f"{API}/models/m1", json=ValveParams().as_dict()).status_code == 201
             db = Database.from_url(url)
             assert run_once(db) is not None
