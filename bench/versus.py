@@ -9,10 +9,12 @@ of 200 valves x 300 samples each. Prints the median ms per request and the media
 the throughput ratio (this / other) over the rounds; ``--json`` writes every round's.
 
 Beside wall time it counts each server's CPU time over each round (user + system, all threads,
-from /proc): the CPU a request costs does not depend on how the host's load lets the two servers'
-threads run, so its ratio (the other's CPU over this one's, summed over the rounds) moves less
-from run to run than the wall-time ratio. It is the capacity figure: requests per second a
-saturated server of each version would answer on the same cores.
+from /proc) and gives its ratio (the other's CPU over this one's, summed over the rounds). That
+is the capacity figure, requests per second a saturated server of each version would answer on
+the same cores; where it is above the wall-time ratio, part of what a version adds is serial
+work (the request's thread busy while the prognostics pool waits). On a shared host both move
+alike from round to round: the host's speed changes the CPU time a request takes as much as its
+wall time.
 """
 
 from __future__ import annotations
