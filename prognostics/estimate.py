@@ -340,6 +340,9 @@ class Prognosis:
     # what this valve's records scaled a tracking prognosis's spreads by: the forecast record's
     # factor, widened by the growth check (1 otherwise; ``prognostics.calibration``)
     interval_factor: float = 1.0
+    # the model's factor from its ended lives on the same spreads (``FilterTuning``), 1 unless
+    # tracking
+    lives_interval_scale: float = 1.0
     # what the growth record keeps of this prognosis (``prognostics.calibration.GrowthRecord``):
     # ln b_l from the full-voltage runs, its variance, and the growth rate of ln b predicted now
     # (1/s of usage); None unless tracking from the runs' friction
@@ -480,7 +483,7 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
         mean_bw[0] = b_mean * math.exp(correction.log_ratio)
         _set_variance(cov_bw, 0, cov_bw[0, 0] + correction.log_ratio_var * mean_bw[0] ** 2)
     profile = None
-    interval_factor = 1.0
+    interval_factor = lives_interval_scale = 1.0
     check_point: tuple[float, float, float] | None = None
     growth_log_ratio: float | None = None
     if use_trend and use_trend_line:
@@ -488,12 +491,14 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
         # of the others; a tracking prognosis scales them all by what was realized against the
         # simulator's truth (``interval_scale``), by how far this valve's own forecasts were
         # revised against their spreads, and by how far its friction grew away from what its
-        # prognoses predicted (``prognostics.calibration``)
+        # prognoses predicted (``prognostics.calibration``), and by what the model's ended
+        # lives set (``lives_interval_scale``)
         check = estimate.growth_record.check() if correction is not None else None
         growth_log_ratio = None if check is None else check.log_ratio
         interval_factor = checked_factor(estimate.forecasts.factor(), check, estimate.forecasts.relative_spread(),
                                          tuning.interval_scale)
-        scale = tuning.interval_scale * interval_factor
+        lives_interval_scale = tuning.lives_interval_scale
+        scale = tuning.interval_scale * interval_factor * lives_interval_scale
         cov_bw *= scale * scale
         if isinstance(share, ShareEstimate):
             if correction is not None:
@@ -532,6 +537,7 @@ def predict(params: ValveParams, tuning: FilterTuning, surrogate: SurrogateFit |
         converged=usable, converged_usage_s=estimate.converged_usage_s, status=status,
         in_domain=dist.in_domain_fraction >= 0.99 if surrogate is not None else False,
         unbounded_fraction=dist.unbounded_fraction, trend_slope=slope, interval_factor=interval_factor,
+        lives_interval_scale=lives_interval_scale,
         growth_check_point=check_point, growth_log_ratio=growth_log_ratio)
 
 
@@ -552,5 +558,6 @@ def record_forecast(estimate: ValveEstimate, prognosis: Prognosis) -> ValveEstim
     r = prognosis.rul_s
     if prognosis.unbounded_fraction > 0 or not (math.isfinite(r.p05) and math.isfinite(r.p95) and r.p95 > r.p05):
         return out
-    spread = forecast_spread_s(r.p05, r.p95) / prognosis.interval_factor
+    # before the valve's factor and the lives' scale: the record measures the model's spreads
+    spread = forecast_spread_s(r.p05, r.p95) / (prognosis.interval_factor * prognosis.lives_interval_scale)
     return replace(out, forecasts=out.forecasts.add(u, u + r.p50, spread))

@@ -109,6 +109,27 @@ def interval_scale_needed(lo: np.ndarray, mid: np.ndarray, hi: np.ndarray, truth
     return quantile_or_inf(half_width_ratios(lo, mid, hi, truth), level)
 
 
+# the coverage a model's interval scale is set to from its ended lives (``scale_from_lives``):
+# the band's upper edge. One life's coverage scatters from the next one's about as far as the
+# band is wide, so aiming at its middle would put a quarter of the later lives below it; at
+# the edge they fall above it more often than below (development families, docs/envelope.md)
+LIVES_COVERAGE = COVERAGE_BAND[1]
+
+
+def scale_from_lives(lives: list[tuple[float, np.ndarray]], level: float = LIVES_COVERAGE) -> float | None:
+    """The ``lives_interval_scale`` (``FilterTuning``) that would have made ``level`` of ended
+    lives' predictions hold the truth. Each life is (the lives_interval_scale its prognoses were
+    made with, their ``half_width_ratios``); the half-widths scale with it, so a ratio r at
+    scale s is r s at scale 1, and the lives pool on that footing. None without predictions, or where no
+    finite scale would do (unbounded medians)."""
+    pooled = [np.asarray(ratios, dtype=np.float64) * scale for scale, ratios in lives]
+    pooled = [r for r in pooled if r.size]
+    if not pooled:
+        return None
+    k = quantile_or_inf(np.concatenate(pooled), level)
+    return k if np.isfinite(k) and k > 0.0 else None
+
+
 def _positive_autocorrelation(errors: np.ndarray) -> np.ndarray:
     """Sample autocorrelation of a sequence at lags 0..n-1, kept up to the first lag at which it is
     no longer positive and 0 beyond; every lag 1 for a constant sequence. Shape (n,), n >= 1."""

@@ -74,6 +74,10 @@ class FilterTuning:
     min_wear_rel_std: float = 0.005  # floor of w_b's relative std used for prediction
     min_friction_rel_std: float = 0.001  # floor of b's relative std used for prediction
     interval_scale: float = 0.7  # realized over modelled spread of a tracking prognosis (see predict)
+    # a factor on tracking prognoses' intervals set from the model's ended lives (the
+    # scorecard's lives_interval_scale_suggested); divided back out of the forecast record, so the
+    # valves' own calibration does not see it (see predict, record_forecast)
+    lives_interval_scale: float = 1.0
     rul_cap_s: float = 1.0e9  # RUL reported for draws that never reach EOL, s
 
     def __post_init__(self) -> None:
@@ -89,7 +93,7 @@ class FilterTuning:
                     "target_spread_initial", "target_spread_final", "spread_gain",
                     "initial_wear_noise", "gap_s", "max_substep_s", "sigma_alpha",
                     "moving_block_s", "trend_interval_s", "trend_warmup_s", "min_wear_rel_std", "min_friction_rel_std", "interval_scale",
-                    "rul_cap_s")
+                    "lives_interval_scale", "rul_cap_s")
         for name in positive:
             if getattr(self, name) is not None and getattr(self, name) <= 0:
                 raise ValveModelError(f"tuning {name} must be positive, was {getattr(self, name)!r}",

@@ -311,3 +311,29 @@ def test_growth_check_equals_its_reference_bit_for_bit(points):
         u, lnb = u + du, lnb + dlnb
         record = record.add(u, lnb, var, rate)
         assert repr(record.check()) == repr(_check_reference(record))
+
+
+def test_the_lives_scale_narrows_tracking_intervals_and_the_record_does_not_see_it():
+    """The same life at lives_interval_scale 1 and 0.5: the recorded spreads are divided by the
+    prognosis's lives scale as by its own factor, so the valve's factor stays what it was and
+    the intervals come out about half as wide."""
+    half = replace(T, lives_interval_scale=0.5)
+    est_one = est_half = initial_estimate(P, T)
+    widths, factors = [], []
+    for t, u, y in _life_batches():
+        (r1, p1), = ingest_and_predict_many([(P, T, None, est_one, t, u, y)])
+        (r2, p2), = ingest_and_predict_many([(P, half, None, est_half, t, u, y)])
+        est_one, est_half = r1.estimate, r2.estimate
+        assert p1.lives_interval_scale == 1.0
+        if p2.status == "learning":  # intervals from the filter alone: no scale of any kind
+            assert p2.lives_interval_scale == 1.0 and p2.rul_s == p1.rul_s
+            continue
+        assert p2.lives_interval_scale == 0.5
+        if p2.status == "tracking" and p2.unbounded_fraction == 0:
+            assert est_half.forecasts.latest[2] == pytest.approx(
+                forecast_spread_s(p2.rul_s.p05, p2.rul_s.p95) / (p2.interval_factor * 0.5), rel=1e-12)
+            widths.append((p2.rul_s.p95 - p2.rul_s.p05) / (p1.rul_s.p95 - p1.rul_s.p05))
+            factors.append(p2.interval_factor / p1.interval_factor)
+    assert len(widths) > 20
+    assert 0.45 < float(np.median(widths)) < 0.55
+    assert max(abs(f - 1.0) for f in factors) < 0.05

@@ -107,3 +107,32 @@ def test_persistent_errors_leave_few_lives_inside_the_band():
     assert metrics.independent_errors(e) < 10
     assert metrics.calibrated_band_share(e) < 0.6
     assert metrics.calibrated_band_share(rng.standard_normal(2000)) > 0.99
+
+
+def test_scale_from_lives_pools_the_lives_on_the_footing_of_scale_one():
+    """A life served at scale 2 whose truths lay 0.1..1.0 of its half-widths off is, at scale 1,
+    0.2..2.0 off; with a life at scale 1 of 0.05..0.5 the pool holds both."""
+    tenths = np.arange(1, 11) / 10.0
+    assert metrics.scale_from_lives([(2.0, tenths)]) == pytest.approx(2.0 * (0.9 + 0.55 * 0.1), rel=1e-12)
+    assert metrics.scale_from_lives([(1.0, tenths)], level=0.9) == pytest.approx(0.91, rel=1e-12)
+    pooled = np.concatenate([2.0 * tenths, tenths / 2.0])
+    assert metrics.scale_from_lives([(2.0, tenths), (1.0, tenths / 2.0)]) == pytest.approx(
+        float(np.quantile(pooled, metrics.LIVES_COVERAGE)), rel=1e-12)
+    assert metrics.LIVES_COVERAGE == metrics.COVERAGE_BAND[1]
+
+
+def test_scale_from_lives_needs_bounded_predictions():
+    assert metrics.scale_from_lives([]) is None
+    assert metrics.scale_from_lives([(1.0, np.array([]))]) is None
+    assert metrics.scale_from_lives([(1.0, np.array([0.5] * 5 + [np.inf] * 5))]) is None  # unbounded medians
+    assert metrics.scale_from_lives([(1.0, np.zeros(4))]) is None  # every truth on the median: no scale > 0
+
+
+def test_intervals_scaled_from_earlier_lives_cover_a_like_life_at_the_level():
+    """Lives whose errors come from one distribution: the scale the first ones set makes 95% of a
+    long later life's intervals hold the truth (to sampling error)."""
+    rng = np.random.default_rng(11)
+    earlier = [(s, np.abs(rng.normal(0.0, 0.4 / s, 4000))) for s in (1.0, 0.5)]
+    scale = metrics.scale_from_lives(earlier)
+    later = np.abs(rng.normal(0.0, 0.4 / scale, 20_000))  # its ratios at that scale
+    assert float(np.mean(later <= 1.0)) == pytest.approx(0.95, abs=0.005)
