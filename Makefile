@@ -24,13 +24,15 @@ demo: $(STAMP)
 # seeds were never used for tuning (the defaults were chosen on families 101 to 1313). Figures and plots go
 # to the untracked artifacts/evaluation/; `make evaluate EVAL_OUT=docs` refreshes the committed ones.
 FAMILY_SEEDS ?= 1414 1515 1616
+# lives per type: the first at the defaults, the later ones at the scale the earlier ones set
+FAMILY_LIVES ?= 4
 EVAL_OUT ?= artifacts/evaluation
 evaluate: $(STAMP)
 	mkdir -p $(EVAL_OUT)
 	$(VENV)/bin/valve-health evaluate --json --plots $(EVAL_OUT)/plots > $(EVAL_OUT)/evaluation.json
 	$(VENV)/bin/valve-health evaluate --valve paper --json --plots $(EVAL_OUT)/plots/paper-valve > $(EVAL_OUT)/evaluation-paper-valve.json
 	for s in $(FAMILY_SEEDS); do \
-	  $(VENV)/bin/valve-health evaluate --family 8 --seed $$s --json --plots $(EVAL_OUT)/plots/family$$s > $(EVAL_OUT)/evaluation-family$$s.json || exit 1; \
+	  $(VENV)/bin/valve-health evaluate --family 8 --seed $$s --lives $(FAMILY_LIVES) --json --plots $(EVAL_OUT)/plots/family$$s > $(EVAL_OUT)/evaluation-family$$s.json || exit 1; \
 	done
 
 bench: $(STAMP)

@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -201,8 +201,27 @@ _TYPE_KEYS = ("in_alpha", "coverage90", "early_miss90", "rel_width90", "steadine
               "converged_in_alpha", "converged_flag_fraction", "error_median", "abs_error90",
               "interval_scale_needed90", "independent_errors", "calibrated_band_share", "eol_true_s",
               "true_moving_fraction", "estimated_moving_fraction", "realtime_factor")
+# a later life's row (``FamilyEvaluation.summary``)
+_LATER_KEYS = ("coverage90", "early_miss90", "rel_width90", "in_alpha", "interval_scale_needed90")
 # the paper's eq. 26 has no converged flag of its own
 _PAPER_KEYS = tuple(k for k, _ in FAMILY_FIGURES if k != "converged_in_alpha")
+
+
+def _window_ratios(result: ScenarioResult) -> np.ndarray:
+    """The half-width ratios of a life's predictions inside the scored window."""
+    tr, eol = result.trace, result.metrics["eol_true_s"]
+    mask = metrics.lambda_window(tr.usage_s, eol, *WINDOW)
+    return metrics.half_width_ratios(tr.rul_p05[mask], tr.rul_p50[mask], tr.rul_p95[mask], result.rul_true[mask])
+
+
+@dataclass(frozen=True, slots=True)
+class LaterLife:
+    """A type's life after its first: its prognoses made with the ``lives_interval_scale`` its
+    earlier lives set (``metrics.scale_from_lives``), as an operator sets a model's from its
+    scorecard."""
+
+    lives_interval_scale: float
+    result: ScenarioResult
 
 
 @dataclass(frozen=True, slots=True)
@@ -211,7 +230,8 @@ class FamilyEvaluation:
 
     seed: int
     types: list[ValveType]
-    results: list[ScenarioResult]
+    results: list[ScenarioResult]  # each type's first life, at the tuning's interval scale
+    later: list[list[LaterLife]] = field(default_factory=list)  # per type, lives 2.. (``lives``)
 
     def summary(self) -> dict:
         """Per type, then the worst and median of every figure (ours and the paper's eq. 26)."""
@@ -226,8 +246,32 @@ class FamilyEvaluation:
                 "above": sum(c > metrics.COVERAGE_BAND[1] for c in cover), "below": sum(c < metrics.COVERAGE_BAND[0] for c in cover),
                 # how many a calibrated forecaster whose errors persist like these would put there
                 "calibrated_in_band": float(sum(r["calibrated_band_share"] for r in rows))}
-        return {"seed": self.seed, "types": rows, "worst": _aggregate(rows, worst=True),
-                "median": _aggregate(rows, worst=False), "coverage_band": band}
+        out = {"seed": self.seed, "types": rows, "worst": _aggregate(rows, worst=True),
+               "median": _aggregate(rows, worst=False), "coverage_band": band}
+        if any(self.later):
+            out["later_lives"] = self._later_summary(rows)
+        return out
+
+    def _later_summary(self, rows: list[dict]) -> dict:
+        """Over all types' later lives: the band counts and extremes, to set beside the first
+        lives' (``coverage_band``); each type's row gets its later lives (scale, coverage,
+        early miss, width, in alpha, scale needed)."""
+        cover = []
+        for row, later in zip(rows, self.later):
+            row["later_lives"] = [{"lives_interval_scale": life.lives_interval_scale,
+                                   **{k: life.result.metrics[k] for k in _LATER_KEYS}} for life in later]
+            cover += [life.result.metrics["coverage90"] for life in later]
+        c = np.array(cover)
+        lo, hi = metrics.COVERAGE_BAND
+        return {"lives": int(c.size), "in_band": int(np.sum((c >= lo) & (c <= hi))), "above": int(np.sum(c > hi)),
+                "below": int(np.sum(c < lo)), "coverage90_lowest": float(c.min()) if c.size else float("nan"),
+                "coverage90_median": float(np.median(c)) if c.size else float("nan"),
+                "early_miss90_worst": max((life.result.metrics["early_miss90"] for later in self.later
+                                           for life in later), default=float("nan")),
+                "rel_width90_median": float(np.median([life.result.metrics["rel_width90"] for later in self.later
+                                                       for life in later])) if c.size else float("nan"),
+                "in_alpha_worst": min((life.result.metrics["in_alpha"] for later in self.later for life in later),
+                                      default=float("nan"))}
 
 
 def _aggregate(rows: list[dict], *, worst: bool) -> dict:
@@ -251,16 +295,39 @@ def _aggregate(rows: list[dict], *, worst: bool) -> dict:
     return out
 
 
-def evaluate_family(n: int, seed: int, tuning: FilterTuning | None = None, *, batch_s: float = 60.0,
+# a later life's seed: the type's first life's plus this per life
+LIFE_SEED_STEP = 100_000
+
+
+def evaluate_family(n: int, seed: int, tuning: FilterTuning | None = None, *, batch_s: float = 60.0, lives: int = 1,
                     progress: Callable[[int, float], None] | None = None) -> FamilyEvaluation:
     """Draw ``n`` valve types of family ``seed`` and run each one's whole life, predicting after
-    every ``batch_s`` batch (loggers upload a minute at a time)."""
+    every ``batch_s`` batch (loggers upload a minute at a time).
+
+    ``lives`` > 1 runs each type again, new units of the same type (the same physics and wear,
+    other noise and strokes): life j's prognoses use the ``lives_interval_scale`` its type's
+    lives before it set (``metrics.scale_from_lives``). ``progress(k, f)``: the k-th life of ``n * lives``
+    is ``f`` done."""
+    if lives < 1:
+        raise ValueError(f"lives must be at least 1, was {lives!r}")
     tuning = tuning or FilterTuning()
     types = draw_family(n, seed)
-    results = []
+    results, later = [], []
     for i, vt in enumerate(types):
         surrogate = fit_surrogate(vt.params)
-        cb = (lambda f, i=i: progress(i, f)) if progress is not None else None
-        results.append(run_scenario(vt.scenario, vt.params, tuning, surrogate, seed=seed * 1000 + i,
-                                    batch_s=batch_s, progress=cb))
-    return FamilyEvaluation(seed=seed, types=types, results=results)
+        ended: list[tuple[float, np.ndarray]] = []
+        scale = tuning.lives_interval_scale
+        type_later = []
+        for j in range(lives):
+            cb = (lambda f, k=i * lives + j: progress(k, f)) if progress is not None else None
+            life_tuning = tuning if j == 0 else replace(tuning, lives_interval_scale=scale)
+            result = run_scenario(vt.scenario, vt.params, life_tuning, surrogate,
+                                  seed=seed * 1000 + i + LIFE_SEED_STEP * j, batch_s=batch_s, progress=cb)
+            if j == 0:
+                results.append(result)
+            else:
+                type_later.append(LaterLife(lives_interval_scale=scale, result=result))
+            ended.append((life_tuning.lives_interval_scale, _window_ratios(result)))
+            scale = metrics.scale_from_lives(ended) or scale
+        later.append(type_later)
+    return FamilyEvaluation(seed=seed, types=types, results=results, later=later if lives > 1 else [])

@@ -24,6 +24,16 @@ def _jsonable(obj):
     return obj
 
 
+def _at_least_one(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number, was {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, was {value}")
+    return value
+
+
 def _fmt(v, spec: str = ".3f") -> str:
     return "-" if v is None else format(v, spec)
 
@@ -78,16 +88,36 @@ def family_table(summary: dict, seed: int) -> Table:
     return table
 
 
+def later_lives_table(summary: dict) -> Table:
+    """Each type's later lives (``--lives``): the scale its earlier lives set and what its
+    intervals then held, with the band counts beside the first lives'."""
+    later, first = summary["later_lives"], summary["coverage_band"]
+    table = Table(title="later lives: lives_interval_scale from the type's earlier lives (aimed at 95% coverage)",
+                  caption=(f"90% coverage inside 85-95%: {later['in_band']} of {later['lives']} later lives "
+                           f"({later['above']} above, {later['below']} below; lowest "
+                           f"{_fmt(later['coverage90_lowest'])}); first lives: {first['in_band']} of "
+                           f"{first['types']} ({first['above']} above, {first['below']} below)"))
+    for col in ("type", "first life cover90", "later lives: scale -> cover90 (< p05)"):
+        table.add_column(col, justify="right", overflow="fold")
+    for r in summary["types"]:
+        table.add_row(r["name"], _fmt(r["coverage90"]), ", ".join(
+            f"{_fmt(x['lives_interval_scale'], '.2f')} -> {_fmt(x['coverage90'])} ({_fmt(x['early_miss90'])})"
+            for x in r["later_lives"]))
+    return table
+
+
 def cmd_family(args: argparse.Namespace, console: Console) -> int:
     from prognostics.evaluation import evaluate_family
 
     plot = None
     if args.plots:
         from app.cli.plots import plot_scenario as plot
+    lives = args.lives or 1
     with _progress(console, transient=args.json) as progress:
-        task = progress.add_task(f"family {args.seed}: {args.family} valve types", total=float(args.family))
-        fam = evaluate_family(args.family, args.seed,
-                              progress=lambda i, f: progress.update(task, completed=i + f))
+        task = progress.add_task(f"family {args.seed}: {args.family} valve types"
+                                 + (f" x {lives} lives" if lives > 1 else ""), total=float(args.family * lives))
+        fam = evaluate_family(args.family, args.seed, lives=lives,
+                              progress=lambda k, f: progress.update(task, completed=k + f))
     summary = _jsonable(fam.summary())
     if plot is not None:
         out = Path(args.plots)
@@ -98,6 +128,8 @@ def cmd_family(args: argparse.Namespace, console: Console) -> int:
         sys.stdout.write("\n")
         return 0
     Console().print(family_table(summary, args.seed))
+    if "later_lives" in summary:
+        Console().print(later_lives_table(summary))
     return 0
 
 
@@ -117,6 +149,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             return 2
     if args.family:
         return cmd_family(args, console)
+    if args.lives is not None:
+        print("valve-health evaluate: --lives runs later lives of a family's types; give --family N", file=sys.stderr)
+        return 2
     params = paper_nominal_params() if args.valve == "paper" else ValveParams()
     with _progress(console, transient=args.json) as progress:
         tasks = {name: progress.add_task(f"scenario {name}", total=1.0) for name in names}
@@ -162,4 +197,7 @@ def register(subparsers) -> None:
     p.add_argument("--family", type=int, metavar="N", default=0,
                    help="instead, draw N valve types of family --seed inside the supported envelope "
                         "(docs/envelope.md) and run a whole life of each")
+    p.add_argument("--lives", type=_at_least_one, metavar="L", default=None,
+                   help="with --family: L lives of each type, lives 2..L with the lives_interval_scale the "
+                        "type's earlier lives set (as an operator sets a model's from its scorecard)")
     p.set_defaults(func=cmd_evaluate)

@@ -81,3 +81,36 @@ def test_evaluate_cli_family_json(tmp_path):
                 "paper"):
         assert key in row
     assert doc["worst"]["in_alpha"] == row["in_alpha"] == doc["median"]["in_alpha"]
+
+
+def test_later_lives_run_at_the_scale_the_earlier_ones_set():
+    """Lives 2 and 3 of a type: each at metrics.scale_from_lives of the lives before it (at the
+    scales they ran with); the first life is what a one-life evaluation gives."""
+    from prognostics import metrics
+    from prognostics.evaluation import _window_ratios
+
+    one = evaluate_family(1, 202)
+    three = evaluate_family(1, 202, lives=3)
+    assert one.later == [] and "later_lives" not in one.summary()
+    timed = ("realtime_factor",)
+    assert ({k: v for k, v in three.results[0].metrics.items() if k not in timed}
+            == {k: v for k, v in one.results[0].metrics.items() if k not in timed})
+    first, (second, third) = three.results[0], three.later[0]
+    ended = [(1.0, _window_ratios(first))]
+    assert second.lives_interval_scale == metrics.scale_from_lives(ended)
+    ended.append((second.lives_interval_scale, _window_ratios(second.result)))
+    assert third.lives_interval_scale == metrics.scale_from_lives(ended)
+    # a new unit of the type: other noise and strokes, so another life
+    assert second.result.metrics["eol_true_s"] != first.metrics["eol_true_s"]
+    summary = three.summary()
+    band = summary["later_lives"]
+    assert band["lives"] == 2 and band["in_band"] + band["above"] + band["below"] == 2
+    rows = summary["types"][0]["later_lives"]
+    assert [r["lives_interval_scale"] for r in rows] == [second.lives_interval_scale, third.lives_interval_scale]
+    assert [r["coverage90"] for r in rows] == [second.result.metrics["coverage90"], third.result.metrics["coverage90"]]
+    assert band["coverage90_lowest"] == min(r["coverage90"] for r in rows)
+
+
+def test_an_evaluation_needs_a_life():
+    with pytest.raises(ValueError, match="lives must be at least 1, was 0"):
+        evaluate_family(1, 202, lives=0)

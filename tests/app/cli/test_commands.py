@@ -42,3 +42,35 @@ def test_family_table_fits_a_narrow_terminal():
             assert " 0.61 " in text
             assert "inside 85-95%: 0 of 1 types (0 above, 1 below)" in text and ": 0.6 of 1" in text
             assert "0.125 [0.125]" in text
+
+
+def test_later_lives_table_shows_each_lives_scale_and_coverage():
+    from rich.console import Console
+
+    from app.cli.evaluate import later_lives_table
+
+    summary = {"types": [{"name": "type202-02", "coverage90": 1.0, "later_lives": [
+                   {"lives_interval_scale": 0.465, "coverage90": 0.833, "early_miss90": 0.014},
+                   {"lives_interval_scale": 0.55, "coverage90": 0.917, "early_miss90": 0.0}]}],
+               "coverage_band": {"types": 1, "in_band": 0, "above": 1, "below": 0},
+               "later_lives": {"lives": 2, "in_band": 1, "above": 0, "below": 1, "coverage90_lowest": 0.833}}
+    console = Console(width=200, record=True)
+    console.print(later_lives_table(summary))
+    text = console.export_text()
+    assert "0.47 -> 0.833 (0.014), 0.55 -> 0.917 (0.000)" in text
+    words = " ".join(text.split())  # the caption wraps at the table's width
+    assert "1 of 2 later lives (0 above, 1 below; lowest 0.833); first lives: 0 of 1 (1 above, 0 below)" in words
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["evaluate", "--family", "2", "--lives", "0"], "valve-health evaluate: argument --lives: must be at least 1, was 0"),
+    (["evaluate", "--family", "2", "--lives", "two"], "valve-health evaluate: argument --lives: must be a whole number, was 'two'"),
+    (["evaluate", "--lives", "2"], "valve-health evaluate: --lives runs later lives of a family's types; give --family N"),
+])
+def test_lives_is_refused_in_one_line(argv, message):
+    import subprocess
+    import sys
+
+    run = subprocess.run([sys.executable, "-m", "app.cli", *argv], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2
+    assert run.stderr.strip() == message and run.stdout == ""
