@@ -76,9 +76,10 @@ def ended_lives(session: Session, *, valve_ids: Iterable[str] | None = None) -> 
     return list(session.execute(stmt).all())
 
 
-def life_predictions(session: Session, valve_id: str, life: int) -> list[tuple[float, dict[str, Any]]]:
-    """(usage_time_s, rul_s summary) of every snapshot of the life, in time order."""
+def life_predictions(session: Session, valve_id: str, life: int) -> list[tuple[float, dict[str, Any], float]]:
+    """(usage_time_s, rul_s summary, lives_interval_scale) of every snapshot of the life, in time
+    order (documents from before the lives' scale: 1, what applied then)."""
     rows = session.execute(select(PrognosisSnapshot.usage_time_s, PrognosisSnapshot.prognosis)
                            .where(PrognosisSnapshot.valve_id == valve_id, PrognosisSnapshot.life == life)
                            .order_by(PrognosisSnapshot.last_t))
-    return [(float(u), p.get("rul_s") or {}) for u, p in rows]
+    return [(float(u), p.get("rul_s") or {}, float(p.get("lives_interval_scale") or 1.0)) for u, p in rows]

@@ -90,6 +90,7 @@ def prognosis_document(p: LibraryPrognosis, *, rul_cap_s: float) -> dict[str, An
         "converged_usage_s": _finite(p.converged_usage_s), "status": p.status,
         "in_domain": p.in_domain, "unbounded_fraction": _finite(p.unbounded_fraction),
         "wear_trend_slope": _finite(p.trend_slope), "interval_factor": _finite(p.interval_factor),
+        "lives_interval_scale": _finite(p.lives_interval_scale),
         "friction_growth_ratio": None if p.growth_log_ratio is None else _finite(math.exp(p.growth_log_ratio)),
     }
 
@@ -171,6 +172,9 @@ class Prognosis(BaseModel):
                           "narrowed (below 1: the intervals are narrowed; 1 while learning and before there is "
                           "a record; widened where friction_growth_ratio departs from 1 beyond its noise; "
                           "see docs/api.md)")
+    lives_interval_scale: float | None = Field(
+        None, description="the model's tuning.lives_interval_scale this tracking prognosis's spreads were scaled "
+                          "by (set from the model's ended lives; 1 while learning and until it is set)")
     friction_growth_ratio: float | None = Field(
         None, description="how much the friction measured on full-voltage strokes grew over the latest half of "
                           "this valve's record against what its tracking prognoses predicted (1: as predicted; "

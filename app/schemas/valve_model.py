@@ -61,6 +61,9 @@ TUNING_BOUNDS: dict[str, tuple[float, float, str]] = {
     "min_friction_rel_std": (1e-5, 1.0, "floor of b's relative std used for prediction"),
     "interval_scale": (0.1, 5.0, "scale of a tracking prognosis's spreads: realized over modelled, "
                        "from the scorecard's coverage"),
+    "lives_interval_scale": (0.1, 10.0, "factor on a tracking prognosis's intervals set from the model's "
+                             "ended lives (the scorecard's lives_interval_scale_suggested); the valves' own "
+                             "calibration does not see it"),
     "rul_cap_s": (1.0, 1e12, "RUL reported for draws that never reach EOL, s"),
 }
 DERIVED_TUNING = ("initial_wear_rate", "process_noise_speed")

@@ -16,7 +16,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from prognostics.metrics import half_width_ratios, lambda_window, quantile_or_inf, relative_accuracy, within_alpha
+from prognostics.metrics import (
+    half_width_ratios, lambda_window, quantile_or_inf, relative_accuracy, scale_from_lives, within_alpha,
+)
 
 from app.db.engine import Database
 from app.repositories import maintenance as maintenance_repo
@@ -39,6 +41,7 @@ class Scores:
     early: list[bool] = field(default_factory=list)  # the true RUL below the p05
     # distance to the truth over the interval's half-width on its side (prognostics.metrics)
     half_width_ratios: list[float] = field(default_factory=list)
+    lives_scales: list[float] = field(default_factory=list)  # the model's lives_interval_scale then
     unbounded: int = 0
     lives: int = 0
 
@@ -48,6 +51,7 @@ class Scores:
         self.covered += other.covered
         self.early += other.early
         self.half_width_ratios += other.half_width_ratios
+        self.lives_scales += other.lives_scales
         self.unbounded += other.unbounded
         self.lives += other.lives
 
@@ -58,7 +62,9 @@ class Scores:
                 "relative_accuracy": float(np.mean(self.accuracy)) if self.accuracy else None,
                 "coverage90": float(np.mean(self.covered)) if n else None,
                 "early_miss90": float(np.mean(self.early)) if n else None,
-                "interval_scale_needed90": _scale_needed(self.half_width_ratios)}
+                "interval_scale_needed90": _scale_needed(self.half_width_ratios),
+                "lives_interval_scale_suggested": scale_from_lives(
+                    [(scale, np.array([ratio])) for scale, ratio in zip(self.lives_scales, self.half_width_ratios)])}
 
 
 def _scale_needed(ratios: list[float]) -> float | None:
@@ -70,16 +76,17 @@ def _scale_needed(ratios: list[float]) -> float | None:
     return k if np.isfinite(k) else None
 
 
-def score_life(predictions: list[tuple[float, dict[str, Any]]], eol_usage_s: float) -> Scores:
-    """Scores of a life's predictions ``(usage_time_s, rul_s summary)`` against its true EOL."""
+def score_life(predictions: list[tuple[float, dict[str, Any], float]], eol_usage_s: float) -> Scores:
+    """Scores of a life's predictions ``(usage_time_s, rul_s summary, lives_interval_scale)``
+    against its true EOL."""
     scores = Scores(lives=1)
     if not predictions or not eol_usage_s > 0:
         return scores
-    usage = np.array([u for u, _ in predictions])
+    usage = np.array([u for u, _, _ in predictions])
     mask = lambda_window(usage, eol_usage_s, *WINDOW) & (usage < eol_usage_s)
     if not mask.any():
         return scores
-    ruls = [r for r, keep in zip((p for _, p in predictions), mask) if keep]
+    ruls = [r for (_, r, _), keep in zip(predictions, mask) if keep]
     truth = eol_usage_s - usage[mask]
     point = np.array([_value(r.get("mean") if r.get("mean") is not None else r.get("p50")) for r in ruls])
     lo = np.array([_value(r.get("p05")) for r in ruls])
@@ -91,6 +98,7 @@ def score_life(predictions: list[tuple[float, dict[str, Any]]], eol_usage_s: flo
     scores.early = (truth < lo).tolist()  # an unbounded p05 too: the valve wore out before it
     mid = np.array([_value(r.get("p50")) for r in ruls])
     scores.half_width_ratios = half_width_ratios(lo, mid, hi, truth).tolist()
+    scores.lives_scales = [scale for (_, _, scale), keep in zip(predictions, mask) if keep]
     scores.unbounded = int((~finite).sum())
     return scores
 

@@ -215,6 +215,11 @@ def test_scorecard_and_lives_on_the_dashboard(page, server, telemetry, screensho
     needed = card["fleet"]["interval_scale_needed90"]
     cell = page.locator("#scorecard tr.fleet td[data-col=scale_needed]").inner_text()
     assert cell == ("–" if needed is None else f"{needed:.2f}" if needed < 10 else f"{needed:.1f}")  # format.js num
+    # the lives' scale to set is a model's: shown on its row, not on the fleet's
+    suggested = card["models"][0]["lives_interval_scale_suggested"]
+    cell = page.locator("#scorecard tr[data-model=m1] td[data-col=lives_scale]").inner_text()
+    assert cell == ("–" if suggested is None else f"{suggested:.2f}" if suggested < 10 else f"{suggested:.1f}")
+    assert page.locator("#scorecard tr.fleet td[data-col=lives_scale]").inner_text() == ""
     assert page.locator("#scorecard tr[data-model=m1]").count() == 1
     assert page.locator("tr[data-valve-id=a1] [data-life]").inner_text().strip() == "life 2"
     assert page.locator("tr[data-valve-id=a1]").get_attribute("data-status") == "no_data"

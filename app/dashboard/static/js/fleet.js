@@ -222,7 +222,10 @@ function scoreRow(name, s, valvesCell, className = null) {
     el("td", { class: "num" }, num(s.relative_accuracy, 2)),
     el("td", { class: "num", dataset: { col: "coverage" } }, pct(s.coverage90)),
     el("td", { class: "num", dataset: { col: "early_miss" } }, pct(s.early_miss90)),
-    el("td", { class: "num", dataset: { col: "scale_needed" } }, num(s.interval_scale_needed90, 2)));
+    el("td", { class: "num", dataset: { col: "scale_needed" } }, num(s.interval_scale_needed90, 2)),
+    // a model's setting: the fleet's row, mixing models, has none
+    el("td", { class: "num", dataset: { col: "lives_scale" } },
+      className === "fleet" ? "" : num(s.lives_interval_scale_suggested, 2)));
 }
 
 async function loadScorecard() {
