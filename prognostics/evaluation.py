@@ -58,6 +58,12 @@ class ScenarioResult:
     metrics: dict
 
 
+def _window_ratios(trace: PredictionTrace, rul_true: np.ndarray, eol_true: float) -> np.ndarray:
+    """``metrics.half_width_ratios`` of a life's predictions inside the scored window."""
+    mask = metrics.lambda_window(trace.usage_s, eol_true, *WINDOW)
+    return metrics.half_width_ratios(trace.rul_p05[mask], trace.rul_p50[mask], trace.rul_p95[mask], rul_true[mask])
+
+
 def _score(trace: PredictionTrace, rul_true: np.ndarray, eol_true: float) -> dict:
     mask = metrics.lambda_window(trace.usage_s, eol_true, *WINDOW)
     ok = metrics.within_alpha(trace.rul_mean, rul_true, ALPHA)
@@ -69,9 +75,8 @@ def _score(trace: PredictionTrace, rul_true: np.ndarray, eol_true: float) -> dic
     rel_error = (trace.rul_mean[mask] - rul_true[mask]) / rul_true[mask]
     # each prediction's distance to the truth in half-widths on the truth's side, once for the
     # scale needed and, signed, for how persistent the errors are
-    t, mid = rul_true[mask], trace.rul_p50[mask]
-    ratios = metrics.half_width_ratios(trace.rul_p05[mask], mid, trace.rul_p95[mask], t)
-    errors = (np.sign(t - mid) * ratios)[np.isfinite(ratios)]
+    ratios = _window_ratios(trace, rul_true, eol_true)
+    errors = (np.sign(rul_true[mask] - trace.rul_p50[mask]) * ratios)[np.isfinite(ratios)]
     return {
         "steadiness90": float(np.percentile(steady, 90)) if steady.size else float("nan"),
         "convergence_fraction": conv / eol_true,
@@ -207,13 +212,6 @@ _LATER_KEYS = ("coverage90", "early_miss90", "rel_width90", "in_alpha", "interva
 _PAPER_KEYS = tuple(k for k, _ in FAMILY_FIGURES if k != "converged_in_alpha")
 
 
-def _window_ratios(result: ScenarioResult) -> np.ndarray:
-    """The half-width ratios of a life's predictions inside the scored window."""
-    tr, eol = result.trace, result.metrics["eol_true_s"]
-    mask = metrics.lambda_window(tr.usage_s, eol, *WINDOW)
-    return metrics.half_width_ratios(tr.rul_p05[mask], tr.rul_p50[mask], tr.rul_p95[mask], result.rul_true[mask])
-
-
 @dataclass(frozen=True, slots=True)
 class LaterLife:
     """A type's life after its first: its prognoses made with the ``lives_interval_scale`` its
@@ -299,15 +297,15 @@ def _aggregate(rows: list[dict], *, worst: bool) -> dict:
 LIFE_SEED_STEP = 100_000
 
 
-def evaluate_family(n: int, seed: int, tuning: FilterTuning | None = None, *, batch_s: float = 60.0, lives: int = 1,
-                    progress: Callable[[int, float], None] | None = None) -> FamilyEvaluation:
+def evaluate_family(n: int, seed: int, tuning: FilterTuning | None = None, *, batch_s: float = 60.0,
+                    lives: int = 1, progress: Callable[[int, float], None] | None = None) -> FamilyEvaluation:
     """Draw ``n`` valve types of family ``seed`` and run each one's whole life, predicting after
     every ``batch_s`` batch (loggers upload a minute at a time).
 
     ``lives`` > 1 runs each type again, new units of the same type (the same physics and wear,
     other noise and strokes): life j's prognoses use the ``lives_interval_scale`` its type's
-    lives before it set (``metrics.scale_from_lives``). ``progress(k, f)``: the k-th life of ``n * lives``
-    is ``f`` done."""
+    lives before it set (``metrics.scale_from_lives``). ``progress(k, f)``: the k-th life of
+    ``n * lives`` is ``f`` done."""
     if lives < 1:
         raise ValueError(f"lives must be at least 1, was {lives!r}")
     tuning = tuning or FilterTuning()
@@ -327,7 +325,8 @@ def evaluate_family(n: int, seed: int, tuning: FilterTuning | None = None, *, ba
                 results.append(result)
             else:
                 type_later.append(LaterLife(lives_interval_scale=scale, result=result))
-            ended.append((life_tuning.lives_interval_scale, _window_ratios(result)))
+            ended.append((life_tuning.lives_interval_scale,
+                          _window_ratios(result.trace, result.rul_true, result.metrics["eol_true_s"])))
             scale = metrics.scale_from_lives(ended) or scale
         later.append(type_later)
     return FamilyEvaluation(seed=seed, types=types, results=results, later=later if lives > 1 else [])

@@ -120,8 +120,8 @@ def scale_from_lives(lives: list[tuple[float, np.ndarray]], level: float = LIVES
     """The ``lives_interval_scale`` (``FilterTuning``) that would have made ``level`` of ended
     lives' predictions hold the truth. Each life is (the lives_interval_scale its prognoses were
     made with, their ``half_width_ratios``); the half-widths scale with it, so a ratio r at
-    scale s is r s at scale 1, and the lives pool on that footing. None without predictions, or where no
-    finite scale would do (unbounded medians)."""
+    scale s is r s at scale 1, and the lives pool on that footing. None without predictions, or
+    where no finite scale would do (unbounded medians)."""
     pooled = [np.asarray(ratios, dtype=np.float64) * scale for scale, ratios in lives]
     pooled = [r for r in pooled if r.size]
     if not pooled:

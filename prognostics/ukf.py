@@ -92,8 +92,8 @@ class FilterTuning:
                     "initial_speed_std", "process_noise_position", "process_noise_speed",
                     "target_spread_initial", "target_spread_final", "spread_gain",
                     "initial_wear_noise", "gap_s", "max_substep_s", "sigma_alpha",
-                    "moving_block_s", "trend_interval_s", "trend_warmup_s", "min_wear_rel_std", "min_friction_rel_std", "interval_scale",
-                    "lives_interval_scale", "rul_cap_s")
+                    "moving_block_s", "trend_interval_s", "trend_warmup_s", "min_wear_rel_std", "min_friction_rel_std",
+                    "interval_scale", "lives_interval_scale", "rul_cap_s")
         for name in positive:
             if getattr(self, name) is not None and getattr(self, name) <= 0:
                 raise ValveModelError(f"tuning {name} must be positive, was {getattr(self, name)!r}",

@@ -63,8 +63,14 @@ class Scores:
                 "coverage90": float(np.mean(self.covered)) if n else None,
                 "early_miss90": float(np.mean(self.early)) if n else None,
                 "interval_scale_needed90": _scale_needed(self.half_width_ratios),
-                "lives_interval_scale_suggested": scale_from_lives(
-                    [(scale, np.array([ratio])) for scale, ratio in zip(self.lives_scales, self.half_width_ratios)])}
+                "lives_interval_scale_suggested": self._lives_scale()}
+
+    def _lives_scale(self) -> float | None:
+        """``scale_from_lives`` over the predictions, grouped by the lives scale they were made at."""
+        by_scale: dict[float, list[float]] = defaultdict(list)
+        for scale, ratio in zip(self.lives_scales, self.half_width_ratios):
+            by_scale[scale].append(ratio)
+        return scale_from_lives([(scale, np.array(ratios)) for scale, ratios in by_scale.items()])
 
 
 def _scale_needed(ratios: list[float]) -> float | None:

@@ -96,9 +96,12 @@ def test_later_lives_run_at_the_scale_the_earlier_ones_set():
     assert ({k: v for k, v in three.results[0].metrics.items() if k not in timed}
             == {k: v for k, v in one.results[0].metrics.items() if k not in timed})
     first, (second, third) = three.results[0], three.later[0]
-    ended = [(1.0, _window_ratios(first))]
+    def ratios(result):
+        return _window_ratios(result.trace, result.rul_true, result.metrics["eol_true_s"])
+
+    ended = [(1.0, ratios(first))]
     assert second.lives_interval_scale == metrics.scale_from_lives(ended)
-    ended.append((second.lives_interval_scale, _window_ratios(second.result)))
+    ended.append((second.lives_interval_scale, ratios(second.result)))
     assert third.lives_interval_scale == metrics.scale_from_lives(ended)
     # a new unit of the type: other noise and strokes, so another life
     assert second.result.metrics["eol_true_s"] != first.metrics["eol_true_s"]
