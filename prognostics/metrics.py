@@ -116,17 +116,21 @@ def interval_scale_needed(lo: np.ndarray, mid: np.ndarray, hi: np.ndarray, truth
 LIVES_COVERAGE = COVERAGE_BAND[1]
 
 
-def scale_from_lives(lives: list[tuple[float, np.ndarray]], level: float = LIVES_COVERAGE) -> float | None:
-    """The ``lives_interval_scale`` (``FilterTuning``) that would have made ``level`` of ended
-    lives' predictions hold the truth. Each life is (the lives_interval_scale its prognoses were
-    made with, their ``half_width_ratios``); the half-widths scale with it, so a ratio r at
-    scale s is r s at scale 1, and the lives pool on that footing. None without predictions, or
-    where no finite scale would do (unbounded medians)."""
-    pooled = [np.asarray(ratios, dtype=np.float64) * scale for scale, ratios in lives]
-    pooled = [r for r in pooled if r.size]
-    if not pooled:
+def scale_from_lives(lives: list[tuple[float | np.ndarray, np.ndarray]],
+                     level: float = LIVES_COVERAGE) -> float | None:
+    """The ``lives_interval_scale`` (``FilterTuning``) for a model's next prognoses from its ended
+    lives: the median over the lives of the scale that would have made ``level`` of each one's
+    predictions hold the truth. Each life is (the lives_interval_scale its predictions were made
+    with: one, or one per prediction; their ``half_width_ratios``); the half-widths scale with
+    it, so a ratio r at scale s is r s at scale 1. The median, not a pool of all predictions: a
+    life whose predictions were all off (a valve of another type under the model) moves it by
+    one life's place, not by its share of the quantile. None without predictions, or where the
+    median life needed no finite scale (unbounded medians)."""
+    per_life = [quantile_or_inf(np.asarray(ratios, dtype=np.float64) * np.asarray(scale, dtype=np.float64), level)
+                for scale, ratios in lives if np.size(ratios)]
+    if not per_life:
         return None
-    k = quantile_or_inf(np.concatenate(pooled), level)
+    k = float(np.median(per_life))
     return k if np.isfinite(k) and k > 0.0 else None
 
 

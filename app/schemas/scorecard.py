@@ -21,10 +21,11 @@ class Scores(BaseModel):
                     "narrower; the model's interval_scale times it about calibrates these lives. null "
                     "without predictions, or where no finite factor would (over 10% unbounded)")
     lives_interval_scale_suggested: float | None = Field(
-        description="the tuning.lives_interval_scale that would have made 95% of these intervals contain the "
-                    "true RUL (each prediction counted at the lives_interval_scale it was made with): set a "
-                    "model's from its entry (docs/api.md, calibrating a model from its ended lives). null as "
-                    "above, over 5% unbounded")
+        description="the tuning.lives_interval_scale for later prognoses: the median over these lives of the "
+                    "setting that would have made 95% of each life's intervals contain the true RUL (each "
+                    "prediction counted at the lives_interval_scale it was made with); set a model's from its "
+                    "entry (docs/api.md, calibrating a model from its ended lives). null without predictions, or "
+                    "where the median life needed no finite setting")
 
 
 class ModelScores(Scores):

@@ -41,7 +41,8 @@ class Scores:
     early: list[bool] = field(default_factory=list)  # the true RUL below the p05
     # distance to the truth over the interval's half-width on its side (prognostics.metrics)
     half_width_ratios: list[float] = field(default_factory=list)
-    lives_scales: list[float] = field(default_factory=list)  # the model's lives_interval_scale then
+    # per life: (the lives_interval_scale each prediction was made with, its half-width ratio)
+    lives_ratios: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
     unbounded: int = 0
     lives: int = 0
 
@@ -51,7 +52,7 @@ class Scores:
         self.covered += other.covered
         self.early += other.early
         self.half_width_ratios += other.half_width_ratios
-        self.lives_scales += other.lives_scales
+        self.lives_ratios += other.lives_ratios
         self.unbounded += other.unbounded
         self.lives += other.lives
 
@@ -63,14 +64,7 @@ class Scores:
                 "coverage90": float(np.mean(self.covered)) if n else None,
                 "early_miss90": float(np.mean(self.early)) if n else None,
                 "interval_scale_needed90": _scale_needed(self.half_width_ratios),
-                "lives_interval_scale_suggested": self._lives_scale()}
-
-    def _lives_scale(self) -> float | None:
-        """``scale_from_lives`` over the predictions, grouped by the lives scale they were made at."""
-        by_scale: dict[float, list[float]] = defaultdict(list)
-        for scale, ratio in zip(self.lives_scales, self.half_width_ratios):
-            by_scale[scale].append(ratio)
-        return scale_from_lives([(scale, np.array(ratios)) for scale, ratios in by_scale.items()])
+                "lives_interval_scale_suggested": scale_from_lives(self.lives_ratios)}
 
 
 def _scale_needed(ratios: list[float]) -> float | None:
@@ -104,7 +98,8 @@ def score_life(predictions: list[tuple[float, dict[str, Any], float]], eol_usage
     scores.early = (truth < lo).tolist()  # an unbounded p05 too: the valve wore out before it
     mid = np.array([_value(r.get("p50")) for r in ruls])
     scores.half_width_ratios = half_width_ratios(lo, mid, hi, truth).tolist()
-    scores.lives_scales = [scale for (_, _, scale), keep in zip(predictions, mask) if keep]
+    scales = np.array([scale for (_, _, scale), keep in zip(predictions, mask) if keep])
+    scores.lives_ratios = [(scales, np.array(scores.half_width_ratios))]
     scores.unbounded = int((~finite).sum())
     return scores
 

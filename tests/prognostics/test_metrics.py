@@ -109,16 +109,25 @@ def test_persistent_errors_leave_few_lives_inside_the_band():
     assert metrics.calibrated_band_share(rng.standard_normal(2000)) > 0.99
 
 
-def test_scale_from_lives_pools_the_lives_on_the_footing_of_scale_one():
-    """A life served at scale 2 whose truths lay 0.1..1.0 of its half-widths off is, at scale 1,
-    0.2..2.0 off; with a life at scale 1 of 0.05..0.5 the pool holds both."""
+def test_scale_from_lives_is_the_median_lives_scale_on_the_footing_of_scale_one():
+    """A life served at scale 2 whose truths lay 0.1..1.0 of its half-widths off needed, at scale
+    1, 2 x their 95% quantile; the model's scale is the median over its lives."""
     tenths = np.arange(1, 11) / 10.0
     assert metrics.scale_from_lives([(2.0, tenths)]) == pytest.approx(2.0 * (0.9 + 0.55 * 0.1), rel=1e-12)
     assert metrics.scale_from_lives([(1.0, tenths)], level=0.9) == pytest.approx(0.91, rel=1e-12)
-    pooled = np.concatenate([2.0 * tenths, tenths / 2.0])
-    assert metrics.scale_from_lives([(2.0, tenths), (1.0, tenths / 2.0)]) == pytest.approx(
-        float(np.quantile(pooled, metrics.LIVES_COVERAGE)), rel=1e-12)
+    two = metrics.scale_from_lives([(2.0, tenths), (1.0, tenths / 2.0)])
+    assert two == pytest.approx((2.0 * 0.955 + 0.955 / 2.0) / 2.0, rel=1e-12)
+    # one scale per prediction: a life whose setting changed half-way
+    mixed = metrics.scale_from_lives([(np.array([1.0] * 5 + [2.0] * 5), tenths)])
+    assert mixed == pytest.approx(float(np.quantile(tenths * np.array([1.0] * 5 + [2.0] * 5), 0.95)), rel=1e-12)
     assert metrics.LIVES_COVERAGE == metrics.COVERAGE_BAND[1]
+
+
+def test_one_life_all_off_moves_the_scale_by_one_place_only():
+    like = [(1.0, np.arange(1, 11) / 10.0 * f) for f in (0.9, 1.0, 1.1, 1.2)]
+    off = (1.0, np.full(10, 25.0))  # a valve of another type under the model: every prediction 25 half-widths off
+    assert metrics.scale_from_lives(like + [off]) == pytest.approx(1.1 * 0.955, rel=1e-12)  # the median of five
+    assert metrics.scale_from_lives(like) == pytest.approx(1.05 * 0.955, rel=1e-12)
 
 
 def test_scale_from_lives_needs_bounded_predictions():

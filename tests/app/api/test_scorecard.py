@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import pytest
 import sqlalchemy as sa
 
@@ -61,11 +60,10 @@ def test_the_scale_needed_is_the_90th_percentile_of_the_ratios():
     doubled = score_life([(u, r, 2.0) for u, r, _ in preds], EOL)
     assert doubled.view()["lives_interval_scale_suggested"] == pytest.approx(2 * 0.955)
     assert doubled.view()["interval_scale_needed90"] == pytest.approx(0.91)  # as served
-    # pooled with the first: ratios 0.1..1.0 at scale 1 and 0.2..2.0 at scale 1 from the second
+    # two lives: the median of what each needed at scale 1
     both = score_life(preds, EOL)
     both.add(doubled)
-    pooled = np.concatenate([np.arange(1, 11) / 10, np.arange(1, 11) / 5])
-    assert both.view()["lives_interval_scale_suggested"] == pytest.approx(float(np.quantile(pooled, 0.95)))
+    assert both.view()["lives_interval_scale_suggested"] == pytest.approx((0.955 + 2 * 0.955) / 2)
 
 
 def test_unbounded_predictions_are_misses_left_out_of_accuracy():
@@ -162,5 +160,5 @@ def test_the_suggested_lives_scale_counts_each_life_at_the_scale_it_was_made_wit
     assert lives["v1"]["lives_interval_scale_suggested"] == pytest.approx(1 / 3)
     assert lives["v2"]["lives_interval_scale_suggested"] == pytest.approx(0.5 / 3)
     assert lives["v2"]["interval_scale_needed90"] == pytest.approx(1 / 3)  # as served
-    # pooled: 14 at 1/3 and 14 at 1/6; the 95% quantile lies among the 1/3
-    assert card["models"][0]["lives_interval_scale_suggested"] == pytest.approx(1 / 3)
+    # the model's: the median of its two lives' (1/3 and 1/6)
+    assert card["models"][0]["lives_interval_scale_suggested"] == pytest.approx(0.25)
