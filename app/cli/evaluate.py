@@ -109,8 +109,9 @@ def later_lives_table(summary: dict) -> Table:
 def cmd_family(args: argparse.Namespace, console: Console) -> int:
     from prognostics.evaluation import evaluate_family
 
-    plot = None
+    plot = plot_lives = None
     if args.plots:
+        from app.cli.plots import plot_lives_coverage as plot_lives
         from app.cli.plots import plot_scenario as plot
     lives = args.lives or 1
     with _progress(console, transient=args.json) as progress:
@@ -123,6 +124,8 @@ def cmd_family(args: argparse.Namespace, console: Console) -> int:
         out = Path(args.plots)
         for vt, result in zip(fam.types, fam.results):
             console.print(f"wrote {plot(result, out / f'{vt.name}.png')}")
+        if plot_lives is not None and "later_lives" in summary:
+            console.print(f"wrote {plot_lives(summary, out / 'lives-coverage.png')}")
     if args.json:
         json.dump(summary, sys.stdout, indent=2)
         sys.stdout.write("\n")

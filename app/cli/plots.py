@@ -74,3 +74,35 @@ def plot_scenario(result: ScenarioResult, path: Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_lives_coverage(summary: dict, path: Path) -> Path:
+    """Write the family's 90% coverage per type (``--lives``) to ``path`` (PNG): each type's first
+    life at the defaults and its later lives at the lives scale the earlier ones set, against
+    the 85-95% band."""
+    rows = summary["types"]
+    first, later = summary["coverage_band"], summary["later_lives"]
+    x = np.arange(len(rows))
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.9 * len(rows) + 2.0), 4.5), constrained_layout=True)
+    ax.axhspan(0.85, 0.95, color="tab:green", alpha=0.12, label="85–95% band")
+    ax.axhline(0.9, color="tab:green", lw=0.8)
+    ax.scatter(x, [r["coverage90"] for r in rows], s=60, color="0.2", zorder=3, label="first life (defaults)")
+    n_later = max((len(r["later_lives"]) for r in rows), default=0)
+    colors = plt.cm.viridis(np.linspace(0.2, 0.85, max(n_later, 1)))
+    for j in range(n_later):
+        xs = [i + 0.12 * (j + 1) for i, r in enumerate(rows) if len(r["later_lives"]) > j]
+        ys = [r["later_lives"][j]["coverage90"] for r in rows if len(r["later_lives"]) > j]
+        ax.scatter(xs, ys, s=30, marker="D", color=colors[j], zorder=3,
+                   label=f"life {j + 2} (lives scale from {'life 1' if j == 0 else f'lives 1–{j + 1}'})")
+    ax.set_xticks(x + 0.06 * n_later, [r["name"] for r in rows], rotation=30, ha="right", fontsize=8)
+    low = min([r["coverage90"] for r in rows] + [l["coverage90"] for r in rows for l in r["later_lives"]])
+    ax.set_ylim(min(0.7, low - 0.03), 1.01)
+    ax.set(ylabel="share of p05–p95 intervals holding the true RUL",
+           title=(f"family {summary['seed']}: first lives {first['in_band']} of {first['types']} in the band "
+                  f"({first['below']} below); later lives {later['in_band']} of {later['lives']} "
+                  f"({later['below']} below)"))
+    ax.legend(loc="lower left", fontsize=8)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -74,3 +74,15 @@ def test_lives_is_refused_in_one_line(argv, message):
     run = subprocess.run([sys.executable, "-m", "app.cli", *argv], capture_output=True, text=True, timeout=120)
     assert run.returncode == 2
     assert run.stderr.strip() == message and run.stdout == ""
+
+
+def test_lives_coverage_plot_is_written(tmp_path):
+    from app.cli.plots import plot_lives_coverage
+
+    rows = [{"name": f"type9-0{i}", "coverage90": c, "later_lives": [{"coverage90": c - 0.05}, {"coverage90": 0.9}]}
+            for i, c in enumerate((1.0, 0.97, 0.88), start=1)]
+    summary = {"seed": 9, "types": rows, "coverage_band": {"types": 3, "in_band": 1, "above": 2, "below": 0},
+               "later_lives": {"lives": 6, "in_band": 4, "above": 1, "below": 1}}
+    path = plot_lives_coverage(summary, tmp_path / "family9" / "lives-coverage.png")
+    assert path == tmp_path / "family9" / "lives-coverage.png"
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 10_000
