@@ -238,10 +238,7 @@ class FamilyEvaluation:
             m = r.metrics
             rows.append({**vt.describe(), **{k: m[k] for k in _TYPE_KEYS},
                          "paper": {k: m["paper"][k] for k in _PAPER_KEYS}})
-        cover = [r["coverage90"] for r in rows]
-        band = {"types": len(rows),
-                "in_band": sum(metrics.COVERAGE_BAND[0] <= c <= metrics.COVERAGE_BAND[1] for c in cover),
-                "above": sum(c > metrics.COVERAGE_BAND[1] for c in cover), "below": sum(c < metrics.COVERAGE_BAND[0] for c in cover),
+        band = {"types": len(rows), **_band_counts([r["coverage90"] for r in rows]),
                 # how many a calibrated forecaster whose errors persist like these would put there
                 "calibrated_in_band": float(sum(r["calibrated_band_share"] for r in rows))}
         out = {"seed": self.seed, "types": rows, "worst": _aggregate(rows, worst=True),
@@ -254,22 +251,23 @@ class FamilyEvaluation:
         """Over all types' later lives: the band counts and extremes, to set beside the first
         lives' (``coverage_band``); each type's row gets its later lives (scale, coverage,
         early miss, width, in alpha, scale needed)."""
-        cover = []
         for row, later in zip(rows, self.later):
             row["later_lives"] = [{"lives_interval_scale": life.lives_interval_scale,
                                    **{k: life.result.metrics[k] for k in _LATER_KEYS}} for life in later]
-            cover += [life.result.metrics["coverage90"] for life in later]
-        c = np.array(cover)
-        lo, hi = metrics.COVERAGE_BAND
-        return {"lives": int(c.size), "in_band": int(np.sum((c >= lo) & (c <= hi))), "above": int(np.sum(c > hi)),
-                "below": int(np.sum(c < lo)), "coverage90_lowest": float(c.min()) if c.size else float("nan"),
-                "coverage90_median": float(np.median(c)) if c.size else float("nan"),
-                "early_miss90_worst": max((life.result.metrics["early_miss90"] for later in self.later
-                                           for life in later), default=float("nan")),
-                "rel_width90_median": float(np.median([life.result.metrics["rel_width90"] for later in self.later
-                                                       for life in later])) if c.size else float("nan"),
-                "in_alpha_worst": min((life.result.metrics["in_alpha"] for later in self.later for life in later),
-                                      default=float("nan"))}
+        lives = [life.result.metrics for later in self.later for life in later]
+        cover = [m["coverage90"] for m in lives]
+        return {"lives": len(lives), **_band_counts(cover),
+                "coverage90_lowest": min(cover), "coverage90_median": float(np.median(cover)),
+                "early_miss90_worst": max(m["early_miss90"] for m in lives),
+                "rel_width90_median": float(np.median([m["rel_width90"] for m in lives])),
+                "in_alpha_worst": min(m["in_alpha"] for m in lives)}
+
+
+def _band_counts(coverages: list[float]) -> dict:
+    """How many of ``coverages`` are inside ``metrics.COVERAGE_BAND``, above it and below it."""
+    lo, hi = metrics.COVERAGE_BAND
+    return {"in_band": sum(lo <= c <= hi for c in coverages), "above": sum(c > hi for c in coverages),
+            "below": sum(c < lo for c in coverages)}
 
 
 def _aggregate(rows: list[dict], *, worst: bool) -> dict:

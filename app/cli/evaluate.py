@@ -13,6 +13,8 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
+from app.cli.startup_checks import bounded_integer
+
 
 def _jsonable(obj):
     if isinstance(obj, float) and not math.isfinite(obj):
@@ -22,16 +24,6 @@ def _jsonable(obj):
     if isinstance(obj, list):
         return [_jsonable(v) for v in obj]
     return obj
-
-
-def _at_least_one(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a whole number, was {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, was {value}")
-    return value
 
 
 def _fmt(v, spec: str = ".3f") -> str:
@@ -200,7 +192,7 @@ def register(subparsers) -> None:
     p.add_argument("--family", type=int, metavar="N", default=0,
                    help="instead, draw N valve types of family --seed inside the supported envelope "
                         "(docs/envelope.md) and run a whole life of each")
-    p.add_argument("--lives", type=_at_least_one, metavar="L", default=None,
+    p.add_argument("--lives", type=bounded_integer(1), metavar="L", default=None,
                    help="with --family: L lives of each type, lives 2..L with the lives_interval_scale the "
                         "type's earlier lives set (as an operator sets a model's from its scorecard)")
     p.set_defaults(func=cmd_evaluate)

@@ -13,6 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from prognostics.evaluation import ALPHA, ScenarioResult  # noqa: E402
+from prognostics.metrics import COVERAGE_BAND  # noqa: E402
 
 HOUR = 3600.0
 
@@ -84,7 +85,8 @@ def plot_lives_coverage(summary: dict, path: Path) -> Path:
     first, later = summary["coverage_band"], summary["later_lives"]
     x = np.arange(len(rows))
     fig, ax = plt.subplots(figsize=(max(6.0, 0.9 * len(rows) + 2.0), 4.5), constrained_layout=True)
-    ax.axhspan(0.85, 0.95, color="tab:green", alpha=0.12, label="85–95% band")
+    lo, hi = COVERAGE_BAND
+    ax.axhspan(lo, hi, color="tab:green", alpha=0.12, label=f"{lo:.0%}–{hi:.0%} band")
     ax.axhline(0.9, color="tab:green", lw=0.8)
     ax.scatter(x, [r["coverage90"] for r in rows], s=60, color="0.2", zorder=3, label="first life (defaults)")
     n_later = max((len(r["later_lives"]) for r in rows), default=0)

@@ -149,16 +149,20 @@ def bind_port(host: str, port: int) -> socket.socket:
     return sock
 
 
-def bounded_integer(low: int, high: int):
-    """An argparse type: an integer ``low``-``high`` (the message names the range and the value)."""
+def bounded_integer(low: int, high: int | None = None):
+    """An argparse type: an integer ``low``-``high``, or at least ``low`` without ``high`` (the
+    message names the range and the value)."""
     import argparse
 
     def parse(text: str) -> int:
         try:
             value = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"must be an integer {low}-{high}, was {text!r}") from None
-        if not low <= value <= high:
+            kind = "a whole number" if high is None else f"an integer {low}-{high}"
+            raise argparse.ArgumentTypeError(f"must be {kind}, was {text!r}") from None
+        if high is None and value < low:
+            raise argparse.ArgumentTypeError(f"must be at least {low}, was {value}")
+        if high is not None and not low <= value <= high:
             raise argparse.ArgumentTypeError(f"must be {low}-{high}, was {value}")
         return value
 
