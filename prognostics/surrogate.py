@@ -126,10 +126,23 @@ class SurrogateFit:
                    fit_time_s=float(d["fit_time_s"]))
 
 
+# the domain's wear rates end a new valve's life after this much full-speed motion, longest and
+# shortest, s: seven decades about the filter's prior (10^4 s, ukf.PRIOR_LIFE_MOTION_S), beyond
+# three of its standard deviations either way. A fixed range of rates fits one size of valve:
+# 1e-7 to 1e-1 s/rad^2 left a slow, heavy valve (family type1515-01, 0.10 rad/s, 1.4 usage
+# hours) wearing at 0.11-0.2, outside it for its whole life, every draw through Algorithm 1
+# (56 ms a prognosis where eq. 26 takes 0.5)
+DOMAIN_LIFE_MOTION_S = (1e8, 10.0)
+
+
 def default_domain(params: ValveParams) -> SurrogateDomain:
-    """Half the nominal friction up to the EOL friction; wear rates over six decades."""
+    """Half the nominal friction up to the EOL friction; the wear rates that end a new valve's
+    life after ``DOMAIN_LIFE_MOTION_S`` of full-speed motion (seven decades)."""
+    from prognostics.rul import wear_rate_for_life  # rul imports this module
+
+    longest, shortest = DOMAIN_LIFE_MOTION_S
     return SurrogateDomain(friction_min=0.5 * params.friction, friction_max=params.eol_friction,
-                           wear_min=1e-7, wear_max=1e-1)
+                           wear_min=wear_rate_for_life(params, longest), wear_max=wear_rate_for_life(params, shortest))
 
 
 def fit_surrogate(params: ValveParams, *, domain: SurrogateDomain | None = None, n_friction: int = 13,

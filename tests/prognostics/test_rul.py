@@ -86,7 +86,7 @@ def test_past_threshold_is_zero_rul():
 
 
 def test_outside_the_surrogate_domain_falls_back_to_algorithm1():
-    w = 0.5  # above the fitted domain's 0.1
+    w = 2.0 * FIT.domain.wear_max  # above the fitted domain
     d = rul_distribution(P, FIT, np.array([1.0, np.log(w)]), np.diag([1e-12, 1e-12]), fraction(1 - 1e-6), 0.0)
     assert d.in_domain_fraction == 0.0
     direct = simulate_to_eol(1.0, w, P.model_vector(), P.min_steady_speed, 1e12)

@@ -1,11 +1,15 @@
 """Algorithm 1 and the eq. 26 fit against direct simulation."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
-from prognostics import SurrogateDomain, SurrogateFit, ValveModelError, ValveParams, fit_surrogate
-from prognostics.rul import quasi_steady_life_integral
-from prognostics.surrogate import simulate_to_eol
+from prognostics import (
+    FilterTuning, SurrogateDomain, SurrogateFit, ValveModelError, ValveParams, fit_surrogate, initial_estimate, predict,
+)
+from prognostics.rul import quasi_steady_life_integral, wear_rate_for_life
+from prognostics.surrogate import DOMAIN_LIFE_MOTION_S, default_domain, simulate_to_eol
 
 P = ValveParams()
 MODEL = P.model_vector()
@@ -58,3 +62,33 @@ def test_fit_round_trips_and_reports_progress():
 def test_invalid_domain_raises():
     with pytest.raises(ValveModelError, match="domain"):
         fit_surrogate(P, domain=SurrogateDomain(2.0, 1.0, 1e-6, 1e-3))
+
+
+# a slow, heavy 12 V valve (family type1515-01): 0.10 rad/s new, wearing out after 1.4 usage
+# hours at a wear rate above 0.1 s/rad^2
+SLOW = ValveParams(inertia=0.0279, motor_constant=0.0957, resistance=19.9, friction=0.551, supply_voltage=12.0,
+                   deadband=0.0331, min_steady_speed=0.0264, position_noise=0.389, moving_threshold=0.01)
+
+
+@pytest.mark.parametrize("params", [P, SLOW], ids=["default", "slow-heavy"])
+def test_the_default_domain_spans_the_lives_it_names(params):
+    d = default_domain(params)
+    model = params.model_vector()
+    longest, shortest = DOMAIN_LIFE_MOTION_S
+    assert simulate_to_eol(params.friction, d.wear_min, model, params.min_steady_speed, 1e15) == pytest.approx(longest, rel=0.01)
+    assert simulate_to_eol(params.friction, d.wear_max, model, params.min_steady_speed, 1e15) == pytest.approx(shortest, rel=0.01)
+    assert (d.friction_min, d.friction_max) == (0.5 * params.friction, params.eol_friction)
+
+
+def test_a_slow_heavy_valve_is_predicted_from_eq26_as_algorithm1_would():
+    tuning = FilterTuning()
+    rate = wear_rate_for_life(SLOW, 4000.0)
+    assert rate > 0.1  # beyond the fixed range of rates the domain once had
+    est = initial_estimate(SLOW, tuning.resolve(SLOW), friction=1.3 * SLOW.friction, wear_rate=rate)
+    est = replace(est, samples=1000)
+    fit = fit_surrogate(SLOW)
+    fitted = predict(SLOW, tuning.resolve(SLOW), fit, est)
+    direct = predict(SLOW, tuning.resolve(SLOW), None, est)  # Algorithm 1 for every draw
+    assert fitted.in_domain
+    for level in ("p05", "p50", "p95"):
+        assert getattr(fitted.rul_s, level) == pytest.approx(getattr(direct.rul_s, level), rel=2e-3)
