@@ -81,14 +81,12 @@ def test_the_default_domain_spans_the_lives_it_names(params):
 
 
 def test_a_slow_heavy_valve_is_predicted_from_eq26_as_algorithm1_would():
-    tuning = FilterTuning()
+    tuning = FilterTuning().resolve(SLOW)
     rate = wear_rate_for_life(SLOW, 4000.0)
     assert rate > 0.1  # beyond the fixed range of rates the domain once had
-    est = initial_estimate(SLOW, tuning.resolve(SLOW), friction=1.3 * SLOW.friction, wear_rate=rate)
-    est = replace(est, samples=1000)
-    fit = fit_surrogate(SLOW)
-    fitted = predict(SLOW, tuning.resolve(SLOW), fit, est)
-    direct = predict(SLOW, tuning.resolve(SLOW), None, est)  # Algorithm 1 for every draw
+    est = replace(initial_estimate(SLOW, tuning, friction=1.3 * SLOW.friction, wear_rate=rate), samples=1000)
+    fitted = predict(SLOW, tuning, fit_surrogate(SLOW), est)
+    direct = predict(SLOW, tuning, None, est)  # Algorithm 1 for every draw
     assert fitted.in_domain
     for level in ("p05", "p50", "p95"):
         assert getattr(fitted.rul_s, level) == pytest.approx(getattr(direct.rul_s, level), rel=2e-3)
