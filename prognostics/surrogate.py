@@ -128,10 +128,9 @@ class SurrogateFit:
 
 # the domain's wear rates end a new valve's life after this much full-speed motion, longest and
 # shortest, s: seven decades about the filter's prior (10^4 s, ukf.PRIOR_LIFE_MOTION_S), beyond
-# three of its standard deviations either way. A fixed range of rates fits one size of valve:
-# 1e-7 to 1e-1 s/rad^2 left a slow, heavy valve (family type1515-01, 0.10 rad/s, 1.4 usage
-# hours) wearing at 0.11-0.2, outside it for its whole life, every draw through Algorithm 1
-# (56 ms a prognosis where eq. 26 takes 0.5)
+# three of its standard deviations either way. Rates in s/rad^2 mean different lives on
+# different valves (a slow, heavy one, family type1515-01 at 0.10 rad/s, lasts 1.4 usage hours
+# at 0.11-0.2), and a draw outside the domain costs a run of Algorithm 1 (~100x eq. 26)
 DOMAIN_LIFE_MOTION_S = (1e8, 10.0)
 
 
